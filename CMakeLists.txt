@@ -1,0 +1,72 @@
+cmake_minimum_required(VERSION 3.25)
+project(rheodem VERSION 0.1.0 LANGUAGES C CXX)  # C is needed: FindHDF5 try-compiles a .c file
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(RHEODEM_ENABLE_TESTS "Build the Catch2 test suite" ON)
+option(RHEODEM_WERROR "Treat warnings as errors" OFF)
+option(RHEODEM_NATIVE "Optimise for the build machine's CPU (-march=native)" OFF)
+
+include(FeatureSummary)
+add_feature_info(tests RHEODEM_ENABLE_TESTS "Catch2 unit, MPI and physics tests")
+add_feature_info(native RHEODEM_NATIVE "-march=native")
+
+set(MPI_CXX_SKIP_MPICXX ON)
+find_package(MPI REQUIRED COMPONENTS CXX)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(CLI11 REQUIRED CONFIG)
+find_package(toml11 REQUIRED CONFIG)
+
+add_library(rheodem_warnings INTERFACE)
+target_compile_options(rheodem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow $<$<BOOL:${RHEODEM_WERROR}>:-Werror>)
+if(RHEODEM_NATIVE)
+  target_compile_options(rheodem_warnings INTERFACE -march=native)
+endif()
+
+# Layers point one way: core <- comm <- io, analysis <- app. core never sees MPI.
+add_library(rheodem_core STATIC
+  src/core/Box.cpp
+  src/core/Packing.cpp
+  src/core/NeighborList.cpp
+  src/core/PairForces.cpp
+  src/core/Simulation.cpp
+  src/core/TimeStep.cpp)
+target_include_directories(rheodem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(rheodem_core PRIVATE rheodem_warnings)
+add_library(rheodem::core ALIAS rheodem_core)
+
+add_library(rheodem_comm STATIC
+  src/comm/MpiContext.cpp
+  src/comm/HaloExchange.cpp)
+target_link_libraries(rheodem_comm PUBLIC rheodem::core MPI::MPI_CXX PRIVATE rheodem_warnings)
+add_library(rheodem::comm ALIAS rheodem_comm)
+
+add_library(rheodem_analysis STATIC
+  src/analysis/BlockAverage.cpp
+  src/analysis/Rheology.cpp)
+target_link_libraries(rheodem_analysis PUBLIC rheodem::core PRIVATE rheodem_warnings)
+add_library(rheodem::analysis ALIAS rheodem_analysis)
+
+add_library(rheodem_io STATIC
+  src/io/Scene.cpp
+  src/io/ParticleCsv.cpp
+  src/io/RunOutput.cpp)
+target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::analysis PRIVATE rheodem_warnings toml11::toml11)
+target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
+add_library(rheodem::io ALIAS rheodem_io)
+
+add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp)
+target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
+
+if(RHEODEM_ENABLE_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+feature_summary(WHAT ENABLED_FEATURES DISABLED_FEATURES)

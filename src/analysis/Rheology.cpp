@@ -1,0 +1,69 @@
+#include "analysis/Rheology.hpp"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace rheodem::analysis {
+
+SteadyState steady_state(const std::vector<core::StressSample>& samples, double gammadot, double eta,
+                         std::size_t n_particles, double discard_strain, std::int64_t discard_steps) {
+  enum Series { Sxy, P, SxyC, SxyF, SxyK, PC, PF, PK, N1, N2, Zc, Zl, kCount };
+  std::vector<std::vector<double>> s(kCount);
+  SteadyState out;
+  bool first = true;
+  for (const auto& sample : samples) {
+    if (sample.strain < discard_strain || sample.step <= discard_steps) continue;
+    if (first) {
+      out.from_strain = sample.strain;
+      out.from_step = sample.step;
+      first = false;
+    }
+    const core::Tensor3 total = sample.total();
+    s[Sxy].push_back(total(0, 1));
+    s[P].push_back(pressure_of(total));
+    s[SxyC].push_back(sample.contact(0, 1));
+    s[SxyF].push_back(sample.fluid(0, 1));
+    s[SxyK].push_back(sample.kinetic(0, 1));
+    s[PC].push_back(pressure_of(sample.contact));
+    s[PF].push_back(pressure_of(sample.fluid));
+    s[PK].push_back(pressure_of(sample.kinetic));
+    s[N1].push_back(total(0, 0) - total(1, 1));
+    s[N2].push_back(total(1, 1) - total(2, 2));
+    s[Zc].push_back(2.0 * static_cast<double>(sample.contacts) / static_cast<double>(n_particles));
+    s[Zl].push_back(2.0 * static_cast<double>(sample.lubricated) / static_cast<double>(n_particles));
+  }
+  out.samples = s[Sxy].size();
+  if (out.samples < 2) {
+    throw std::runtime_error("only " + std::to_string(out.samples) +
+                             " stress samples after the discarded start-up: run longer (run.strain / run.steps), "
+                             "discard less (run.discard_strain) or sample more often (run.sample_every)");
+  }
+  out.sigma_xy = block_average(s[Sxy]);
+  out.block = out.sigma_xy.block;
+  out.pressure = block_average(s[P]);
+  out.sigma_xy_contact = block_average(s[SxyC]);
+  out.sigma_xy_fluid = block_average(s[SxyF]);
+  out.sigma_xy_kinetic = block_average(s[SxyK]);
+  out.pressure_contact = block_average(s[PC]);
+  out.pressure_fluid = block_average(s[PF]);
+  out.pressure_kinetic = block_average(s[PK]);
+  out.n1 = block_average(s[N1]);
+  out.n2 = block_average(s[N2]);
+  out.contacts_per_particle = block_average(s[Zc]);
+  out.lubricated_per_particle = block_average(s[Zl]);
+
+  // Derived ratios use the larger of the σ_xy and P block lengths.
+  const std::size_t block = std::max(out.sigma_xy.block, out.pressure.block);
+  const std::vector<std::span<const double>> sp = {s[Sxy], s[P]};
+  if (eta > 0.0 && gammadot > 0.0) {
+    out.eta_s = derived_average(sp, block, [&](const std::vector<double>& m) { return m[0] / (eta * gammadot); });
+    out.i_v = derived_average(sp, block, [&](const std::vector<double>& m) { return eta * gammadot / m[1]; });
+  }
+  if (gammadot > 0.0) {
+    out.mu = derived_average(sp, block, [](const std::vector<double>& m) { return m[0] / m[1]; });
+    out.i_i = derived_average(sp, block, [&](const std::vector<double>& m) { return gammadot / std::sqrt(m[1]); });
+  }
+  return out;
+}
+
+}  // namespace rheodem::analysis

@@ -1,0 +1,42 @@
+// Steady-state rheology from the stress time series (PHYSICS.md, "Stress" and "Dimensionless groups").
+//
+// In simulation units σ̂ = σ, γ̂̇ = γ̇ and η̂_f = η_f, so
+//   η_s = σ_xy / (η_f γ̇),  μ = σ_xy / P,  I_V = η_f γ̇ / P,  I_I = γ̇ d / sqrt(P / ρ)  (d = ρ = 1),
+// with P = −tr(σ)/3. Ratios are formed from the means (not averaged per sample) and their errors come from the
+// spread over blocks (analysis/BlockAverage.hpp).
+#pragma once
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "analysis/BlockAverage.hpp"
+#include "core/Simulation.hpp"
+
+namespace rheodem::analysis {
+
+struct SteadyState {
+  std::size_t samples = 0;   ///< samples averaged
+  double from_strain = 0.0;  ///< first averaged sample's accumulated strain
+  std::int64_t from_step = 0;
+  std::size_t block = 1;  ///< block length used for the errors, in samples
+  MeanError sigma_xy, pressure;
+  MeanError sigma_xy_contact, sigma_xy_fluid, sigma_xy_kinetic;
+  MeanError pressure_contact, pressure_fluid, pressure_kinetic;
+  MeanError n1, n2;  ///< normal stress differences σ_xx − σ_yy, σ_yy − σ_zz
+  MeanError contacts_per_particle, lubricated_per_particle;
+  std::optional<MeanError> eta_s;         ///< absent without fluid
+  std::optional<MeanError> mu, i_v, i_i;  ///< absent without shear (or, for I_V, without fluid)
+};
+
+/// Averages the samples with strain ≥ discard_strain and step > discard_steps. Throws std::runtime_error when fewer
+/// than 2 samples remain (the message says to run longer or sample more often).
+SteadyState steady_state(const std::vector<core::StressSample>& samples, double gammadot, double eta,
+                         std::size_t n_particles, double discard_strain, std::int64_t discard_steps);
+
+/// Pressure of a stress tensor, P = −tr(σ)/3.
+inline double pressure_of(const core::Tensor3& s) {
+  return -s.trace() / 3.0;
+}
+
+}  // namespace rheodem::analysis

@@ -1,0 +1,216 @@
+#include "app/RunCommand.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <numbers>
+#include <sstream>
+
+#include "analysis/Rheology.hpp"
+#include "comm/HaloExchange.hpp"
+#include "core/Packing.hpp"
+#include "core/Simulation.hpp"
+#include "core/TimeStep.hpp"
+#include "io/ParticleCsv.hpp"
+#include "io/RunOutput.hpp"
+#include "io/Scene.hpp"
+
+namespace rheodem::app {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+struct InitialState {
+  std::vector<core::ParticleState> particles;
+  core::Vec3 lengths;
+};
+
+InitialState make_initial_state(const io::Scene& scene) {
+  InitialState init;
+  if (!scene.initial_file.empty()) {
+    init.lengths = *scene.box_lengths;
+    init.particles = io::read_particle_csv(scene.initial_file, init.lengths);
+    return init;
+  }
+  core::PackingSpec spec;
+  spec.count = scene.count;
+  spec.phi = scene.phi;
+  spec.size_ratio = scene.size_ratio;
+  spec.seed = scene.seed;
+  if (scene.box_lengths) spec.aspect = *scene.box_lengths;
+  const core::Packing packing = core::generate_packing(spec);
+  init.lengths = packing.lengths;
+  // Start in the streaming flow: v = u(y), ω = −γ̇/2 e_z (PHYSICS.md, "Simple shear").
+  const core::Box box(init.lengths, scene.gammadot_hat, 0.0);
+  for (std::size_t i = 0; i < packing.positions.size(); ++i) {
+    core::ParticleState p;
+    p.id = static_cast<std::int64_t>(i);
+    p.diameter = packing.diameters[i];
+    p.position = packing.positions[i];
+    p.velocity = box.streaming_velocity(p.position.y);
+    p.omega = {0.0, 0.0, -0.5 * scene.gammadot_hat};
+    init.particles.push_back(p);
+  }
+  return init;
+}
+
+std::string format_duration(double seconds) {
+  std::ostringstream out;
+  if (seconds < 120)
+    out << static_cast<int>(seconds + 0.5) << " s";
+  else if (seconds < 7200)
+    out << static_cast<int>(seconds / 60) << " min " << static_cast<int>(std::fmod(seconds, 60.0)) << " s";
+  else
+    out << static_cast<int>(seconds / 3600) << " h " << static_cast<int>(std::fmod(seconds, 3600.0) / 60) << " min";
+  return out.str();
+}
+
+std::string kernel_name(const core::SimulationParams& p) {
+  std::string s = p.fluid.enabled()
+                      ? (p.fluid.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
+                      : "dry";
+  s += p.contact.friction() ? " + frictional contact" : " + frictionless contact";
+  return s;
+}
+
+}  // namespace
+
+int run_command(const RunOptions& options, comm::MpiContext& mpi) {
+  const bool root = mpi.rank() == 0;
+  const io::Scene scene = io::load_scene(options.scene, options.overrides);
+  const InitialState init = make_initial_state(scene);
+
+  double d_min = 1e300, solid_volume = 0.0;
+  for (const auto& p : init.particles) {
+    d_min = std::min(d_min, p.diameter);
+    solid_volume += std::numbers::pi * p.diameter * p.diameter * p.diameter / 6.0;
+  }
+  const core::SimulationParams params = scene.simulation_params(d_min);
+  const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min);
+  const core::Box box(init.lengths, params.shear_rate, scene.box_strain);
+  const double phi = solid_volume / box.volume();
+  if (!(phi < 0.74)) {
+    throw io::SceneError(scene.source + ": the particles fill phi = " + std::to_string(phi) +
+                         " of the box (must be < 0.74); check box.lengths");
+  }
+  if (scene.dt && *scene.dt > 3.0 * limits.chosen && root) {
+    std::cerr << "rheodem: warning: run.dt = " << *scene.dt << " exceeds 3x the automatic limit " << limits.chosen
+              << " (" << limits.limited_by << "); the run may go unstable\n";
+  }
+  const std::int64_t n_steps =
+      scene.steps ? *scene.steps
+                  : static_cast<std::int64_t>(std::ceil(*scene.strain / (params.shear_rate * params.dt) - 1e-9));
+
+  const std::string out_dir =
+      options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
+
+  comm::HaloExchange exchange(mpi.comm());
+  core::Simulation sim(params, box, init.particles, exchange);  // checks box size against the cut-off
+
+  // Input is valid: only now is anything written.
+  std::filesystem::create_directories(out_dir);
+  auto path = [&](const char* name) { return (std::filesystem::path(out_dir) / name).string(); };
+  if (root) {
+    std::cout << "rheodem: N = " << init.particles.size() << ", phi = " << phi
+              << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
+              << (scene.eta_hat > 0 ? std::to_string(scene.gammadot_hat / scene.eta_hat) : std::string("inf"))
+              << "\nrheodem: box " << box.lengths().x << " x " << box.lengths().y << " x " << box.lengths().z
+              << ", dt = " << params.dt << " (" << (scene.dt ? "run.dt" : limits.limited_by + " limit") << "), "
+              << n_steps << " steps, kernel " << kernel_name(params) << "\nrheodem: output in " << out_dir << std::endl;
+  }
+
+  const auto start = Clock::now();
+  auto last_report = start;
+  try {
+    for (std::int64_t step = 0; step < n_steps; ++step) {
+      sim.step();
+      if (root && scene.progress_seconds > 0.0) {
+        const auto now = Clock::now();
+        if (std::chrono::duration<double>(now - last_report).count() >= scene.progress_seconds) {
+          last_report = now;
+          const double elapsed = std::chrono::duration<double>(now - start).count();
+          const double rate = static_cast<double>(step + 1) / elapsed;
+          std::ostringstream line;
+          line.precision(4);
+          line << "rheodem: step " << step + 1 << "/" << n_steps << "  strain " << sim.box().total_strain() << "  "
+               << static_cast<long>(rate) << " steps/s  ETA " << format_duration((n_steps - step - 1) / rate);
+          if (!sim.samples().empty()) line << "  sigma_xy " << sim.samples().back().total()(0, 1);
+          std::cout << line.str() << std::endl;
+        }
+      }
+    }
+  } catch (const core::InstabilityError&) {
+    io::write_particle_csv(
+        path("last_good_state.csv"), sim.last_good_state(),
+        {"last state that passed the stability checks, step " + std::to_string(sim.last_good_step())});
+    io::write_stress_csv(path("stress.csv"), sim.samples());
+    throw;
+  }
+  const double wall = std::chrono::duration<double>(Clock::now() - start).count();
+
+  const auto output_start = Clock::now();
+  io::RunReport report;
+  report.n_particles = init.particles.size();
+  report.phi = phi;
+  report.box_lengths = sim.box().lengths();
+  report.box_tilt = sim.box().tilt();
+  report.strain = sim.box().total_strain();
+  report.steps = sim.step_count();
+  report.dt = params.dt;
+  report.dt_limits = limits;
+  report.wall_seconds = wall;
+  report.rebuilds = sim.rebuild_count();
+  report.ranks = mpi.size();
+  report.kernel = kernel_name(params);
+  try {
+    report.steady = analysis::steady_state(sim.samples(), params.shear_rate, params.fluid.eta, init.particles.size(),
+                                           scene.discard_strain, scene.discard_steps);
+  } catch (const std::runtime_error& e) {
+    report.steady_error = e.what();
+  }
+
+  // Final state in the orthogonal cell [0, L), with the Lees–Edwards velocity shift of any y face crossed.
+  std::vector<core::ParticleState> final_state = sim.owned_state();
+  for (auto& p : final_state) sim.box().wrap_orthogonal(p.position, p.velocity);
+  std::ostringstream box_line;
+  box_line.precision(17);
+  box_line << "box lx=" << sim.box().lengths().x << " ly=" << sim.box().lengths().y << " lz=" << sim.box().lengths().z
+           << " strain=" << sim.box().strain() << " (set box.lengths and box.strain to continue from this state)";
+  io::write_particle_csv(path("final_state.csv"), final_state, {box_line.str()});
+  io::write_stress_csv(path("stress.csv"), sim.samples());
+  sim.timers().output += std::chrono::duration<double>(Clock::now() - output_start).count();
+  report.timers = sim.timers();
+  io::write_summary_json(path("summary.json"), scene, report);
+
+  if (root) {
+    std::cout << "rheodem: done, " << report.steps << " steps in " << format_duration(wall) << " ("
+              << static_cast<double>(report.n_particles) * static_cast<double>(report.steps) / wall
+              << " particle-steps/s)\n";
+    if (report.steady) {
+      const auto& s = *report.steady;
+      auto line = [](const char* name, const analysis::MeanError& m) {
+        std::printf("  %-18s %.6g +- %.2g\n", name, m.mean, m.error);
+      };
+      std::printf("rheodem: steady state over %zu samples from strain %.3g:\n", s.samples, s.from_strain);
+      line("sigma_xy", s.sigma_xy);
+      line("pressure", s.pressure);
+      line("sigma_xy_contact", s.sigma_xy_contact);
+      line("sigma_xy_fluid", s.sigma_xy_fluid);
+      line("sigma_xy_kinetic", s.sigma_xy_kinetic);
+      if (s.eta_s) line("eta_s", *s.eta_s);
+      if (s.mu) line("mu", *s.mu);
+      if (s.i_v) line("I_V", *s.i_v);
+      if (s.i_i) line("I_I", *s.i_i);
+    } else {
+      std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
+    }
+    std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv" << std::endl;
+  }
+  return 0;
+}
+
+}  // namespace rheodem::app

@@ -1,0 +1,44 @@
+// rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`, `rheodem keys`.
+#include <CLI/CLI.hpp>
+#include <iostream>
+
+#include "app/RunCommand.hpp"
+#include "comm/MpiContext.hpp"
+#include "core/Simulation.hpp"
+#include "io/Scene.hpp"
+
+int main(int argc, char** argv) {
+  rheodem::comm::MpiContext mpi(argc, argv);
+  CLI::App cli{"rheodem: discrete element rheology of dense non-Brownian suspensions"};
+  cli.require_subcommand(1);
+  rheodem::app::RunOptions run;
+  auto* run_cmd = cli.add_subcommand("run", "run a scene and write summary.json, stress.csv, final_state.csv");
+  run_cmd->add_option("scene", run.scene, "scene file (TOML)")->required();
+  run_cmd->add_option("--set", run.overrides, "override a scene key: section.key=value (repeatable)");
+  run_cmd->add_option("--out", run.out_dir, "output directory (default runs/<scene name>)");
+  cli.add_subcommand("keys", "list every scene key with its default and meaning");
+
+  int code = 0;
+  try {
+    cli.parse(argc, argv);
+    if (cli.got_subcommand("keys")) {
+      if (mpi.rank() == 0) std::cout << rheodem::io::describe_keys();
+    } else {
+      code = rheodem::app::run_command(run, mpi);
+    }
+  } catch (const CLI::ParseError& e) {
+    code = mpi.rank() == 0 ? cli.exit(e) : e.get_exit_code();
+  } catch (const rheodem::io::SceneError& e) {
+    if (mpi.rank() == 0) std::cerr << "rheodem: error: " << e.what() << std::endl;
+    code = 2;
+  } catch (const rheodem::core::InstabilityError& e) {
+    if (mpi.rank() == 0)
+      std::cerr << "rheodem: error: " << e.what() << "\nrheodem: the last good state was written to last_good_state.csv"
+                << std::endl;
+    code = 3;
+  } catch (const std::exception& e) {
+    std::cerr << "rheodem: error: " << e.what() << std::endl;
+    code = 1;
+  }
+  return code;
+}

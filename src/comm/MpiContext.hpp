@@ -1,0 +1,27 @@
+// MPI start-up and shut-down, and the one way a run ends on error.
+#pragma once
+
+#include <mpi.h>
+
+#include <string_view>
+
+namespace rheodem::comm {
+
+/// Initialises MPI for the lifetime of the object (MPI_Init_thread, FUNNELED) and finalises it after.
+class MpiContext {
+ public:
+  MpiContext(int& argc, char**& argv);
+  ~MpiContext();
+  MpiContext(const MpiContext&) = delete;
+  MpiContext& operator=(const MpiContext&) = delete;
+
+  MPI_Comm comm() const { return MPI_COMM_WORLD; }
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+
+ private:
+  int rank_ = 0;
+  int size_ = 1;
+};
+
+}  // namespace rheodem::comm

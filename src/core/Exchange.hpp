@@ -1,0 +1,46 @@
+// What the engine needs from the communication layer, as an interface so that src/core never sees MPI.
+//
+// The implementation lives in src/comm (HaloExchange). On one rank it makes the periodic images; on many it also
+// talks to neighbouring ranks. Either way the engine calls the same five operations in the same places, so serial is
+// the one-rank case of the parallel code.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "core/Box.hpp"
+#include "core/ParticleStore.hpp"
+
+namespace rheodem::core {
+
+class Exchange {
+ public:
+  virtual ~Exchange() = default;
+
+  virtual int rank() const = 0;
+  virtual int size() const = 0;
+
+  /// \pre no ghosts. \post every owned particle lies in this rank's region of the primary cell (fractional
+  /// coordinates in [0, 1)), its image counter updated and its velocity shifted by any Lees–Edwards offset crossed.
+  virtual void migrate(ParticleStore& store, const Box& box) = 0;
+
+  /// Builds the halo plan and fills the ghost range: every image of every particle within perpendicular distance
+  /// `margin` of this rank's region, each tagged with its integer image offset.
+  virtual void build_halo(ParticleStore& store, const Box& box, double margin) = 0;
+
+  /// Forward exchange: ghost x, v, ω from their sources, shifted by the image offset at the current tilt and
+  /// (for y images) by the Lees–Edwards velocity ±γ̇ Ly.
+  virtual void forward(ParticleStore& store, const Box& box) = 0;
+
+  /// Reverse exchange: adds ghost forces and torques into their sources (Newton's third law across images/ranks).
+  virtual void reverse(ParticleStore& store) = 0;
+
+  virtual double max_all(double value) = 0;
+  virtual void sum_all(std::span<double> values) = 0;
+  virtual std::int64_t sum_all(std::int64_t value) = 0;
+
+  /// Ghosts made by the last build_halo, for diagnostics.
+  virtual std::size_t ghost_count() const = 0;
+};
+
+}  // namespace rheodem::core

@@ -1,0 +1,34 @@
+// Random bidisperse packings at a target volume fraction (PHYSICS.md, "Packing").
+//
+// Diameters d_s = 1 and d_l = size_ratio, equal total volume of the two species (N_s / N_l = size_ratio³), placed at
+// random in a periodic orthogonal box whose volume gives exactly the target φ = Σ π d_i³ / 6 / V. The result is
+// deterministic in the seed, free of crystalline order, and has overlaps only where φ is above random close packing
+// (there the overlap energy is minimised, so overlaps are small).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/Vec3.hpp"
+
+namespace rheodem::core {
+
+struct PackingSpec {
+  std::size_t count = 2000;    ///< total number of spheres N ≥ 2
+  double phi = 0.5;            ///< target volume fraction, 0 < φ < 0.74
+  double size_ratio = 1.4;     ///< d_l / d_s
+  std::uint64_t seed = 1;      ///< RNG seed; same seed, same packing
+  Vec3 aspect{1.0, 1.0, 1.0};  ///< box edge ratios; the box is scaled isotropically to reach φ
+};
+
+struct Packing {
+  Vec3 lengths;  ///< box edges; particles lie in [0, L) on each axis
+  std::vector<Vec3> positions;
+  std::vector<double> diameters;
+  double max_overlap_fraction = 0;  ///< largest overlap δ / d_ij left in the packing (0 below jamming)
+};
+
+/// Generates a packing. Throws std::invalid_argument for impossible specs (N < 2, φ outside (0, 0.74), ratio ≤ 0).
+Packing generate_packing(const PackingSpec& spec);
+
+}  // namespace rheodem::core

@@ -1,0 +1,136 @@
+// Explicit instantiation unit of the pair kernel: the 16 variants are compiled here once.
+#include "core/PairForces.hpp"
+
+#include <array>
+
+#include "core/PairLaws.hpp"
+
+namespace rheodem::core {
+
+namespace {
+
+template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally>
+void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec3>& history,
+                 const SimulationParams& params, PairTally* tally, PairForceStats& stats) {
+  const std::size_t n_owned = store.n_owned();
+  const Vec3* __restrict x = store.x.data();
+  const Vec3* __restrict v = store.v.data();
+  const Vec3* __restrict w = store.omega.data();
+  const double* __restrict radius = store.radius.data();
+  Vec3* __restrict f = store.force.data();
+  Vec3* __restrict t = store.torque.data();
+  const std::uint32_t* __restrict nbr = list.neighbors().data();
+  Vec3* __restrict ut = history.data();
+  const ContactParams contact = params.contact;
+  const LubricationParams fluid = params.fluid;
+  const double dt = params.dt;
+  // The outer cut-off, relative to r_i + r_j, cannot exceed 1 + h_out/2 since d_ij ≤ (r_i + r_j)/2; pairs beyond it
+  // are rejected before the division that d_ij costs.
+  const double reach = Lubrication ? 1.0 + 0.5 * fluid.h_outer : 1.0;
+
+  double max_overlap = 0.0;
+  std::uint32_t worst_i = 0, worst_j = 0;
+  PairTally local;
+
+  for (std::size_t i = 0; i < n_owned; ++i) {
+    const Vec3 xi = x[i];
+    const double ri = radius[i];
+    Vec3 fi{}, ti{};
+    for (std::uint32_t k = list.begin(i); k < list.end(i); ++k) {
+      const std::uint32_t j = nbr[k];
+      const Vec3 r_ij = xi - x[j];
+      const double dist2 = norm2(r_ij);
+      const double rj = radius[j];
+      const double sum_r = ri + rj;
+      if (dist2 >= reach * reach * sum_r * sum_r) {
+        if constexpr (Friction) ut[k] = Vec3{};
+        continue;
+      }
+      const double dist = std::sqrt(dist2);
+      const double h = dist - sum_r;
+      const double d_ij = 2.0 * ri * rj / sum_r;
+      if (Lubrication ? h >= fluid.h_outer * d_ij : h >= 0.0) {
+        if constexpr (Friction) ut[k] = Vec3{};
+        continue;
+      }
+      const PairGeometry g{(1.0 / dist) * r_ij, h, ri, rj, d_ij};
+      const Vec3 v_ij = v[i] - v[j];
+      const bool need_surface = Friction || (TangentialLubrication && fluid.surface_velocity);
+      const Vec3 v_surface = need_surface ? surface_velocity(g, v_ij, w[i], w[j]) : v_ij;
+
+      Vec3 f_contact{}, ft_total{};
+      if (h < 0.0) {
+        const ContactForce c = contact_force<Friction>(g, v_surface, contact, dt, ut[k]);
+        f_contact = c.normal + c.tangential;
+        if constexpr (Friction) ft_total = c.tangential;
+        const double overlap = -h / d_ij;
+        if (overlap > max_overlap) {
+          max_overlap = overlap;
+          worst_i = static_cast<std::uint32_t>(i);
+          worst_j = j;
+        }
+        if constexpr (Tally) ++local.contacts;
+      } else {
+        if constexpr (Friction) ut[k] = Vec3{};
+        if constexpr (Tally) ++local.lubricated;
+      }
+      Vec3 f_fluid{};
+      if constexpr (Lubrication) {
+        const LubricationForce l = lubrication_force<TangentialLubrication>(g, v_ij, v_surface, fluid);
+        f_fluid = l.normal + l.tangential;
+        if constexpr (TangentialLubrication) ft_total += l.tangential;
+      }
+      const Vec3 f_pair = f_contact + f_fluid;
+      fi += f_pair;
+      f[j] -= f_pair;
+      if constexpr (Friction || TangentialLubrication) {
+        const Vec3 arm = cross(-g.n, ft_total);  // τ = r (−n) × F^t on both particles
+        ti += ri * arm;
+        t[j] += rj * arm;
+      }
+      if constexpr (Tally) {
+        local.contact.add_outer(r_ij, f_contact);
+        if constexpr (Lubrication) local.fluid.add_outer(r_ij, f_fluid);
+      }
+    }
+    f[i] += fi;
+    t[i] += ti;
+  }
+  stats = {max_overlap, worst_i, worst_j};
+  if constexpr (Tally) {
+    tally->contact += local.contact;
+    tally->fluid += local.fluid;
+    tally->contacts += local.contacts;
+    tally->lubricated += local.lubricated;
+  }
+}
+
+using KernelFn = void (*)(ParticleStore&, const NeighborList&, std::vector<Vec3>&, const SimulationParams&, PairTally*,
+                          PairForceStats&);
+
+template <std::size_t Index>
+constexpr KernelFn kernel_at() {
+  return &pair_kernel<(Index & 8) != 0, (Index & 4) != 0, (Index & 2) != 0, (Index & 1) != 0>;
+}
+
+template <std::size_t... I>
+constexpr std::array<KernelFn, sizeof...(I)> make_table(std::index_sequence<I...>) {
+  return {kernel_at<I>()...};
+}
+
+constexpr auto kKernels = make_table(std::make_index_sequence<16>{});
+
+}  // namespace
+
+void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
+                         std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
+                         PairForceStats& stats) {
+  // Tangential lubrication only exists with lubrication; the table index collapses the impossible combination.
+  const std::size_t index = (variant.lubrication ? 8u : 0u) |
+                            (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
+                            (variant.friction ? 2u : 0u) | (variant.tally ? 1u : 0u);
+  history.resize(list.size());
+  kKernels[index](store, list, history, params, tally, stats);
+}
+
+}  // namespace rheodem::core

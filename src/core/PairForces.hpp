@@ -1,0 +1,55 @@
+// The generic pair driver: loops over the half neighbour list, evaluates the contact and lubrication laws
+// (PairLaws.hpp) in that fixed order, applies Newton's third law (ghost partners too; the reverse exchange returns
+// their share), and, on sampling steps only, tallies the pair stresses Σ r_ij ⊗ F_ij by source (Eq. 3).
+//
+// "Skip what a scene does not need": the loop is compiled once per combination of
+//   lubrication on/off × tangential lubrication on/off × friction on/off × stress tally on/off,
+// and the scene picks one at run time, so a dry granular scene pays nothing for the fluid terms, a frictionless one
+// nothing for the tangential history, and a non-sampling step nothing for the tally.
+//
+// Fields read: x, v, ω, radius (owned and ghost). Fields written: force, torque (owned and ghost), the tangential
+// history (aligned with the list).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "core/NeighborList.hpp"
+#include "core/Params.hpp"
+#include "core/ParticleStore.hpp"
+
+namespace rheodem::core {
+
+/// Σ_pairs r_ij ⊗ F_ij by source, not yet divided by −V, and network sizes.
+struct PairTally {
+  Tensor3 contact;
+  Tensor3 fluid;
+  std::int64_t contacts = 0;    ///< pairs with h < 0
+  std::int64_t lubricated = 0;  ///< pairs with 0 ≤ h < h_out d_ij
+};
+
+/// Watchdog values from the last force evaluation.
+struct PairForceStats {
+  double max_overlap_fraction = 0.0;  ///< max δ / d_ij over contacts
+  std::uint32_t worst_i = 0, worst_j = 0;
+};
+
+struct KernelVariant {
+  bool lubrication = false;
+  bool tangential_lubrication = false;
+  bool friction = false;
+  bool tally = false;
+};
+
+inline KernelVariant kernel_variant(const SimulationParams& p, bool tally) {
+  return {p.fluid.enabled(), p.fluid.tangential_enabled(), p.contact.friction(), tally};
+}
+
+/// Adds pair forces and torques into store.force / store.torque (which the caller zeroes).
+/// `history` holds u^t per list entry; entries of pairs not in contact are set to zero (the history is erased when
+/// the contact opens). `tally` may be null when variant.tally is false.
+void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
+                         std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
+                         PairForceStats& stats);
+
+}  // namespace rheodem::core

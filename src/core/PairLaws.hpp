@@ -1,0 +1,102 @@
+// The two pair laws, contact (Eq. 2) and lubrication (Eq. 1), as small pure evaluators.
+//
+// Convention (PHYSICS.md): for a pair (i, j), r_ij = x_i − x_j, n = r_ij / |r_ij| points from j to i, the surface gap
+// is h = |r_ij| − (r_i + r_j) and d_ij = d_i d_j / (d_i + d_j). Each evaluator returns the force on i; the force on
+// j is its negative. A tangential force F^t on i acting at the contact point gives the torques
+//     τ_i = r_i (−n) × F^t,   τ_j = r_j (−n) × F^t
+// (the same vector scaled by each radius: the force on j is −F^t and acts at +r_j n from j's centre).
+// The relative surface velocity at the gap is v_ij = v_i − v_j − (r_i ω_i + r_j ω_j) × n.
+#pragma once
+
+#include <cmath>
+#include <numbers>
+
+#include "core/Params.hpp"
+#include "core/Vec3.hpp"
+
+namespace rheodem::core {
+
+struct PairGeometry {
+  Vec3 n;         ///< unit vector from j to i
+  double h;       ///< surface gap (negative when overlapping)
+  double ri, rj;  ///< radii
+  double d_ij;    ///< d_i d_j / (d_i + d_j) = 2 r_i r_j / (r_i + r_j)
+};
+
+inline PairGeometry make_geometry(const Vec3& r_ij, double ri, double rj) {
+  const double dist = norm(r_ij);
+  return {(1.0 / dist) * r_ij, dist - (ri + rj), ri, rj, 2.0 * ri * rj / (ri + rj)};
+}
+
+/// Relative velocity of i's surface against j's at the gap: v_i − v_j − (r_i ω_i + r_j ω_j) × n.
+inline Vec3 surface_velocity(const PairGeometry& g, const Vec3& v_ij, const Vec3& wi, const Vec3& wj) {
+  return v_ij - cross(g.ri * wi + g.rj * wj, g.n);
+}
+
+inline Vec3 tangential_part(const Vec3& a, const Vec3& n) {
+  return a - dot(a, n) * n;
+}
+
+struct ContactForce {
+  Vec3 normal;      ///< k_n δ n
+  Vec3 tangential;  ///< −k_t u^t after the Coulomb cap
+  bool sliding = false;
+};
+
+/// Eq. 2 for an overlapping pair (g.h < 0). `ut` is the pair's elastic tangential displacement, updated in place:
+/// turned into the current contact plane (keeping its length, so a rigidly rotating contact keeps its history),
+/// incremented by the tangential surface velocity × dt, and rescaled to the Coulomb cap on sliding.
+/// With `Friction` false the tangential part is zero and `ut` is untouched.
+template <bool Friction>
+inline ContactForce contact_force(const PairGeometry& g, const Vec3& v_surface, const ContactParams& p, double dt,
+                                  Vec3& ut) {
+  ContactForce c;
+  const double fn_mag = p.kn * (-g.h);
+  c.normal = fn_mag * g.n;
+  if constexpr (Friction) {
+    const double old_len2 = norm2(ut);
+    if (old_len2 > 0.0) {
+      ut = tangential_part(ut, g.n);
+      const double new_len2 = norm2(ut);
+      if (new_len2 > 0.0) ut *= std::sqrt(old_len2 / new_len2);
+    }
+    ut += dt * tangential_part(v_surface, g.n);
+    c.tangential = -p.kt * ut;
+    const double ft2 = norm2(c.tangential);
+    const double cap = p.mu_p * fn_mag;
+    if (ft2 > cap * cap) {
+      c.tangential *= cap / std::sqrt(ft2);
+      ut = (-1.0 / p.kt) * c.tangential;
+      c.sliding = true;
+    }
+  }
+  return c;
+}
+
+struct LubricationForce {
+  Vec3 normal;
+  Vec3 tangential;
+};
+
+/// Eq. 1 (as corrected in PHYSICS.md) for a pair with g.h < h_outer d_ij, h clamped below at h_inner d_ij:
+///   F^{l,n} = −(3π η d_ij² / 2h) ((v_i − v_j)·n) n
+///   F^{l,t} = −(4π η d_ij / 5) (1 + d_ij/(d_i+d_j) + ((d_i−d_j)/(d_i+d_j))²) ln(d_ij / h) (I − nn)·v_t
+/// where v_t is the relative surface velocity (p.surface_velocity) or the translational v_i − v_j.
+template <bool Tangential>
+inline LubricationForce lubrication_force(const PairGeometry& g, const Vec3& v_ij, const Vec3& v_surface,
+                                          const LubricationParams& p) {
+  LubricationForce l;
+  const double h = std::max(g.h, p.h_inner * g.d_ij);
+  const double normal_coeff = 1.5 * std::numbers::pi * p.eta * g.d_ij * g.d_ij / h;
+  l.normal = (-normal_coeff * dot(v_ij, g.n)) * g.n;
+  if constexpr (Tangential) {
+    const double sum_d = 2.0 * (g.ri + g.rj);
+    const double diff = 2.0 * (g.ri - g.rj) / sum_d;
+    const double shape = 1.0 + g.d_ij / sum_d + diff * diff;
+    const double coeff = 0.8 * std::numbers::pi * p.eta * g.d_ij * shape * std::log(g.d_ij / h);
+    l.tangential = -coeff * tangential_part(p.surface_velocity ? v_surface : v_ij, g.n);
+  }
+  return l;
+}
+
+}  // namespace rheodem::core

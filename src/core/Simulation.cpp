@@ -1,0 +1,216 @@
+#include "core/Simulation.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+namespace rheodem::core {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+class ScopedTimer {
+ public:
+  explicit ScopedTimer(double& sink) : sink_(sink), start_(Clock::now()) {}
+  ~ScopedTimer() { sink_ += std::chrono::duration<double>(Clock::now() - start_).count(); }
+  ScopedTimer(const ScopedTimer&) = delete;
+  ScopedTimer& operator=(const ScopedTimer&) = delete;
+
+ private:
+  double& sink_;
+  Clock::time_point start_;
+};
+
+inline std::uint64_t pair_key(std::int64_t a, std::int64_t b) {
+  return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint64_t>(b);
+}
+
+}  // namespace
+
+Simulation::Simulation(const SimulationParams& params, const Box& box, const std::vector<ParticleState>& particles,
+                       Exchange& exchange)
+    : params_(params), box_(box), exchange_(exchange) {
+  if (!(params_.dt > 0.0)) throw std::invalid_argument("time step must be positive");
+  double r_max = 0.0;
+  for (const auto& p : particles) {
+    store_.add_owned(p);
+    r_max = std::max(r_max, 0.5 * p.diameter);
+  }
+  r_max_ = exchange_.max_all(r_max);
+  gap_factor_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  rebuild();
+  compute_forces(false);
+}
+
+double Simulation::list_cutoff() const {
+  return NeighborList::max_cutoff(r_max_, gap_factor_, params_.skin);
+}
+
+void Simulation::rebuild() {
+  ScopedTimer timer(timers_.neighbor);
+  // Cold form of the contact history: only pairs in contact carry any.
+  history_cold_.clear();
+  for (std::size_t i = 0; i < list_.rows(); ++i) {
+    for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+      if (history_[k].x != 0.0 || history_[k].y != 0.0 || history_[k].z != 0.0)
+        history_cold_.emplace(pair_key(store_.id[i], store_.id[list_.neighbor(k)]), history_[k]);
+    }
+  }
+
+  store_.clear_ghosts();
+  exchange_.migrate(store_, box_);
+  if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0 && rebuilds_ > 0) {
+    store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
+  }
+  exchange_.build_halo(store_, box_, list_cutoff());
+  list_.build(store_, box_, gap_factor_, params_.skin);
+
+  history_.assign(list_.size(), Vec3{});
+  if (!history_cold_.empty()) {
+    for (std::size_t i = 0; i < store_.n_owned(); ++i) {
+      for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+        const auto it = history_cold_.find(pair_key(store_.id[i], store_.id[list_.neighbor(k)]));
+        if (it != history_cold_.end()) history_[k] = it->second;
+      }
+    }
+  }
+
+  reference_fractional_.resize(store_.n_owned());
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) reference_fractional_[i] = box_.to_fractional(store_.x[i]);
+  reference_strain_ = box_.total_strain();
+  ++rebuilds_;
+
+  last_good_ = owned_state();
+  last_good_step_ = step_;
+}
+
+void Simulation::compute_forces(bool tally) {
+  {
+    ScopedTimer timer(timers_.force);
+    std::fill(store_.force.begin(), store_.force.end(), Vec3{});
+    std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
+    PairForceStats stats;
+    if (tally) tally_ = PairTally{};
+    compute_pair_forces(kernel_variant(params_, tally), store_, list_, history_, params_, tally ? &tally_ : nullptr,
+                        stats);
+    check_stability(stats);
+  }
+  ScopedTimer timer(timers_.comm);
+  exchange_.reverse(store_);
+}
+
+void Simulation::check_stability(const PairForceStats& stats) const {
+  if (!(stats.max_overlap_fraction <= params_.max_overlap)) {
+    std::ostringstream msg;
+    msg << "unstable at step " << step_ << ": particles " << store_.id[stats.worst_i] << " and "
+        << store_.id[stats.worst_j] << " overlap by " << stats.max_overlap_fraction
+        << " d_ij (limit run.max_overlap = " << params_.max_overlap << "); the time step (dt = " << params_.dt
+        << ") is likely too large for the contact stiffness or the shear "
+        << "rate too close to the soft limit";
+    throw InstabilityError(msg.str());
+  }
+}
+
+void Simulation::step() {
+  const bool sampling = params_.sample_every > 0 && (step_ + 1) % static_cast<std::int64_t>(params_.sample_every) == 0;
+  const double half_dt = 0.5 * params_.dt;
+  const std::size_t n = store_.n_owned();
+  bool flipped = false;
+  double max_disp2 = 0.0;
+  std::size_t worst = 0;
+  {
+    ScopedTimer timer(timers_.integrate);
+    for (std::size_t i = 0; i < n; ++i) {
+      store_.v[i] += (half_dt * store_.inv_mass[i]) * store_.force[i];
+      store_.omega[i] += (half_dt * store_.inv_inertia[i]) * store_.torque[i];
+    }
+    // Displacements are measured against the reference carried by the affine flow of the box before any flip
+    // (a flip changes fractional coordinates, not positions, and forces a rebuild anyway).
+    const Box affine = box_.advanced(params_.dt);
+    flipped = box_.advance(params_.dt);
+    for (std::size_t i = 0; i < n; ++i) {
+      store_.x[i] += params_.dt * store_.v[i];
+      const double d2 = norm2(store_.x[i] - affine.from_fractional(reference_fractional_[i]));
+      if (!(d2 <= max_disp2)) {  // also catches NaN
+        max_disp2 = d2;
+        worst = i;
+      }
+    }
+  }
+  ++step_;
+
+  const double max_disp = std::sqrt(max_disp2);
+  if (!std::isfinite(max_disp) || max_disp > params_.skin) {
+    std::ostringstream msg;
+    msg << "unstable at step " << step_ << ": particle " << store_.id[worst] << " moved " << max_disp
+        << " d since the last neighbour-list build (more than the skin " << params_.skin
+        << " in one step, or not finite): velocity " << store_.v[worst].x << ", " << store_.v[worst].y << ", "
+        << store_.v[worst].z << "; the time step (dt = " << params_.dt << ") is likely too large";
+    throw InstabilityError(msg.str());
+  }
+  const double affine = std::abs(box_.total_strain() - reference_strain_) * list_cutoff();
+  const double criterion = exchange_.max_all(2.0 * max_disp + affine);
+  if (flipped || criterion > params_.skin) {
+    rebuild();
+  } else {
+    ScopedTimer timer(timers_.comm);
+    exchange_.forward(store_, box_);
+  }
+
+  compute_forces(sampling);
+
+  {
+    ScopedTimer timer(timers_.integrate);
+    for (std::size_t i = 0; i < n; ++i) {
+      store_.v[i] += (half_dt * store_.inv_mass[i]) * store_.force[i];
+      store_.omega[i] += (half_dt * store_.inv_inertia[i]) * store_.torque[i];
+    }
+  }
+  if (sampling) sample();
+}
+
+void Simulation::sample() {
+  // σ^V = −(1/V) Σ m v'v' with v' = v − u(y); pair parts −(1/V) Σ r ⊗ F (Eq. 3, tension positive).
+  Tensor3 kinetic;
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) {
+    const Vec3 vp = store_.v[i] - box_.streaming_velocity(store_.x[i].y);
+    kinetic.add_outer((1.0 / store_.inv_mass[i]) * vp, vp);
+  }
+  double buffer[29];
+  std::copy(tally_.contact.t.begin(), tally_.contact.t.end(), buffer);
+  std::copy(tally_.fluid.t.begin(), tally_.fluid.t.end(), buffer + 9);
+  std::copy(kinetic.t.begin(), kinetic.t.end(), buffer + 18);
+  buffer[27] = static_cast<double>(tally_.contacts);
+  buffer[28] = static_cast<double>(tally_.lubricated);
+  exchange_.sum_all(buffer);
+
+  StressSample s;
+  s.step = step_;
+  s.time = time();
+  s.strain = box_.total_strain();
+  const double scale = -1.0 / box_.volume();
+  for (std::size_t k = 0; k < 9; ++k) {
+    s.contact.t[k] = scale * buffer[k];
+    s.fluid.t[k] = scale * buffer[9 + k];
+    s.kinetic.t[k] = scale * buffer[18 + k];
+  }
+  s.contacts = static_cast<std::int64_t>(buffer[27]);
+  s.lubricated = static_cast<std::int64_t>(buffer[28]);
+  samples_.push_back(s);
+}
+
+std::vector<ParticleState> Simulation::owned_state() const {
+  std::vector<ParticleState> out;
+  out.reserve(store_.n_owned());
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) out.push_back(store_.state(i));
+  return out;
+}
+
+Vec3 Simulation::owned_momentum() const {
+  Vec3 p;
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) p += (1.0 / store_.inv_mass[i]) * store_.v[i];
+  return p;
+}
+
+}  // namespace rheodem::core

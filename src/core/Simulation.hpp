@@ -1,0 +1,114 @@
+// The step loop: velocity Verlet for translation and rotation, in the order of the algorithm.
+//
+//   step():  kick ½dt (f, τ from the last step) → advance the box tilt → drift dt (measuring non-affine
+//            displacement) → rebuild() if needed, else forward exchange → pair forces with half-step velocities
+//            → reverse exchange → kick ½dt → stress sample on sampling steps.
+//
+// Velocity-dependent forces (lubrication, tangential history) see the half-step velocities, as in LAMMPS' Verlet.
+// Everything a rebuild does — migrate, spatial sort, halo plan, neighbour list, contact-history remap — sits behind
+// rebuild(), called from one place. A rebuild happens when the box flips or when
+//     2 max_i |x_i − x_i^ref,affine| + |Δγ| r_list > skin,
+// x^ref,affine being the position at the last build carried along by the affine shear (fractional coordinates
+// fixed). The first term bounds any pair's non-affine approach, the second its affine approach (|Δγ| |Δy| ≤ |Δγ|
+// r_list), so no pair can come within the interaction range unlisted.
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "core/Box.hpp"
+#include "core/Exchange.hpp"
+#include "core/NeighborList.hpp"
+#include "core/PairForces.hpp"
+#include "core/Params.hpp"
+#include "core/ParticleStore.hpp"
+
+namespace rheodem::core {
+
+/// Stress (Eq. 3) by source at one sampling step, already reduced over ranks and divided by −V.
+struct StressSample {
+  std::int64_t step = 0;
+  double time = 0.0;
+  double strain = 0.0;  ///< accumulated γ̇ t
+  Tensor3 contact, fluid, kinetic;
+  std::int64_t contacts = 0, lubricated = 0;
+  Tensor3 total() const {
+    Tensor3 s = contact;
+    s += fluid;
+    s += kinetic;
+    return s;
+  }
+};
+
+/// Thrown when the run leaves the regime the integrator can handle (NaN, excessive overlap, a particle outrunning
+/// the neighbour list). The message names the step, particles and likely cause.
+class InstabilityError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Wall-clock time per phase of the step.
+struct PhaseTimers {
+  double neighbor = 0, force = 0, integrate = 0, comm = 0, output = 0;
+  double total() const { return neighbor + force + integrate + comm + output; }
+};
+
+class Simulation {
+ public:
+  /// \pre params.dt > 0; particles hold this rank's share of the initial state.
+  Simulation(const SimulationParams& params, const Box& box, const std::vector<ParticleState>& particles,
+             Exchange& exchange);
+
+  void step();
+
+  std::int64_t step_count() const { return step_; }
+  double time() const { return static_cast<double>(step_) * params_.dt; }
+  const Box& box() const { return box_; }
+  const SimulationParams& params() const { return params_; }
+  const ParticleStore& store() const { return store_; }
+  const std::vector<StressSample>& samples() const { return samples_; }
+  std::int64_t rebuild_count() const { return rebuilds_; }
+  std::size_t pair_count() const { return list_.size(); }
+  PhaseTimers& timers() { return timers_; }
+
+  /// Owned particles' current state.
+  std::vector<ParticleState> owned_state() const;
+  /// Owned state at the last neighbour-list rebuild that passed the stability checks.
+  const std::vector<ParticleState>& last_good_state() const { return last_good_; }
+  std::int64_t last_good_step() const { return last_good_step_; }
+  /// Total momentum of the owned particles (reduce over ranks for the global value).
+  Vec3 owned_momentum() const;
+
+ private:
+  void rebuild();
+  void compute_forces(bool tally);
+  void sample();
+  void check_stability(const PairForceStats& stats) const;
+  double list_cutoff() const;
+
+  SimulationParams params_;
+  Box box_;
+  Exchange& exchange_;
+  ParticleStore store_;
+  NeighborList list_;
+  std::vector<Vec3> history_;                             // hot form, aligned with list_
+  std::unordered_map<std::uint64_t, Vec3> history_cold_;  // keyed by (smaller id, larger id)
+  std::vector<Vec3> reference_fractional_;                // owned s at the last build
+  double reference_strain_ = 0.0;
+  double r_max_ = 0.5;
+  double gap_factor_ = 0.0;
+
+  std::int64_t step_ = 0;
+  std::int64_t rebuilds_ = 0;
+  PairTally tally_;
+  std::vector<StressSample> samples_;
+  std::vector<ParticleState> last_good_;
+  std::int64_t last_good_step_ = 0;
+  PhaseTimers timers_;
+};
+
+}  // namespace rheodem::core

@@ -1,0 +1,25 @@
+// Explicit particles as CSV: a header line `id,diameter,x,y,z,vx,vy,vz,wx,wy,wz`, then one particle a line.
+// Lines starting with '#' are comments. Written at full double precision (17 significant digits), so a state
+// read back is the state written.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/ParticleStore.hpp"
+#include "core/Vec3.hpp"
+
+namespace rheodem::io {
+
+inline constexpr const char* kParticleCsvHeader = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz";
+
+/// Reads particles for a box spanning [0, L) on each axis. Throws SceneError naming the file and line for a missing
+/// or malformed file, a duplicate or negative id, a non-positive diameter, or a position outside the box.
+std::vector<core::ParticleState> read_particle_csv(const std::string& path, const core::Vec3& box_lengths);
+
+/// Writes particles (sorted by id) to `path` through a temporary file and a rename, so a reader never sees half a
+/// file. `comment` lines (without '#') go before the header.
+void write_particle_csv(const std::string& path, std::vector<core::ParticleState> particles,
+                        const std::vector<std::string>& comment = {});
+
+}  // namespace rheodem::io

@@ -1,0 +1,117 @@
+#include "io/RunOutput.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "io/AtomicFile.hpp"
+#include "io/Json.hpp"
+
+namespace rheodem::io {
+
+namespace {
+const char* kComponents[9] = {"xx", "xy", "xz", "yx", "yy", "yz", "zx", "zy", "zz"};
+
+void put_mean_error(JsonWriter& json, const std::string& key, const analysis::MeanError& m) {
+  json.begin_object(key).value("mean", m.mean).value("stderr", m.error).end_object();
+}
+void put_optional(JsonWriter& json, const std::string& key, const std::optional<analysis::MeanError>& m) {
+  if (m)
+    put_mean_error(json, key, *m);
+  else
+    json.null(key);
+}
+}  // namespace
+
+void write_stress_csv(const std::string& path, const std::vector<core::StressSample>& samples) {
+  AtomicFile file(path);
+  std::ostream& out = file.stream();
+  out << "step,time,strain,contacts,lubricated,sigma_xy,pressure";
+  for (const char* source : {"contact", "fluid", "kinetic"}) {
+    for (const char* c : kComponents) out << ',' << source << '_' << c;
+  }
+  out << '\n';
+  for (const auto& s : samples) {
+    const core::Tensor3 total = s.total();
+    out << s.step << ',' << s.time << ',' << s.strain << ',' << s.contacts << ',' << s.lubricated << ',' << total(0, 1)
+        << ',' << analysis::pressure_of(total);
+    for (const core::Tensor3* t : {&s.contact, &s.fluid, &s.kinetic}) {
+      for (double v : t->t) out << ',' << v;
+    }
+    out << '\n';
+  }
+  file.commit();
+}
+
+void write_summary_json(const std::string& path, const Scene& scene, const RunReport& r) {
+  AtomicFile file(path);
+  JsonWriter json(file.stream());
+  const double gammadot = scene.gammadot_hat, eta = scene.eta_hat;
+  const double inf = std::numeric_limits<double>::infinity();
+  json.begin_object();
+  json.value("phi", r.phi).value("gammadot_hat", gammadot).value("eta_hat", eta);
+  json.value("St", eta > 0.0 ? gammadot / eta : inf);  // written as null when there is no fluid
+  json.value("N", static_cast<std::int64_t>(r.n_particles));
+  json.value("steps", r.steps).value("strain", r.strain).value("dt", r.dt);
+  json.value("wall_seconds", r.wall_seconds);
+  json.value(
+      "particle_steps_per_second",
+      r.wall_seconds > 0 ? static_cast<double>(r.n_particles) * static_cast<double>(r.steps) / r.wall_seconds : 0.0);
+  if (r.steady) {
+    const auto& s = *r.steady;
+    put_mean_error(json, "sigma_xy", s.sigma_xy);
+    put_mean_error(json, "pressure", s.pressure);
+    put_mean_error(json, "sigma_xy_contact", s.sigma_xy_contact);
+    put_mean_error(json, "sigma_xy_fluid", s.sigma_xy_fluid);
+    put_mean_error(json, "sigma_xy_kinetic", s.sigma_xy_kinetic);
+    put_mean_error(json, "pressure_contact", s.pressure_contact);
+    put_mean_error(json, "pressure_fluid", s.pressure_fluid);
+    put_mean_error(json, "pressure_kinetic", s.pressure_kinetic);
+    put_optional(json, "eta_s", s.eta_s);
+    put_optional(json, "mu", s.mu);
+    put_optional(json, "I_V", s.i_v);
+    put_optional(json, "I_I", s.i_i);
+    put_mean_error(json, "N1", s.n1);
+    put_mean_error(json, "N2", s.n2);
+    put_mean_error(json, "contacts_per_particle", s.contacts_per_particle);
+    put_mean_error(json, "lubricated_per_particle", s.lubricated_per_particle);
+    json.begin_object("averaging")
+        .value("samples", static_cast<std::int64_t>(s.samples))
+        .value("from_strain", s.from_strain)
+        .value("from_step", s.from_step)
+        .value("block_samples", static_cast<std::int64_t>(s.block))
+        .value("method", "block averaging (Flyvbjerg-Petersen), largest error with >= 16 blocks")
+        .end_object();
+  } else {
+    json.value("steady_state_error", r.steady_error);
+  }
+  json.begin_object("box")
+      .value("lx", r.box_lengths.x)
+      .value("ly", r.box_lengths.y)
+      .value("lz", r.box_lengths.z)
+      .value("tilt", r.box_tilt)
+      .end_object();
+  json.begin_object("time_step")
+      .value("dt", r.dt)
+      .value("automatic", !scene.dt.has_value())
+      .value("contact_limit", r.dt_limits.contact)
+      .value("lubrication_limit", r.dt_limits.lubrication)
+      .value("limited_by", scene.dt ? std::string("run.dt") : r.dt_limits.limited_by)
+      .end_object();
+  json.begin_object("timers_seconds")
+      .value("neighbor", r.timers.neighbor)
+      .value("force", r.timers.force)
+      .value("integrate", r.timers.integrate)
+      .value("comm", r.timers.comm)
+      .value("output", r.timers.output)
+      .end_object();
+  json.value("neighbor_rebuilds", r.rebuilds);
+  json.value("ranks", static_cast<std::int64_t>(r.ranks));
+  json.value("kernel", r.kernel);
+  json.value("version", "rheodem " RHEODEM_VERSION);
+  json.value("scene_file", scene.source);
+  json.value("scene", scene.text);
+  json.end_object();
+  file.commit();
+}
+
+}  // namespace rheodem::io

@@ -1,0 +1,38 @@
+// The files a run leaves in its output directory: stress.csv (the stress time series by source), summary.json (the
+// run and its steady-state rheology) and final_state.csv (the particles, readable as initial.file).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "analysis/Rheology.hpp"
+#include "core/Simulation.hpp"
+#include "core/TimeStep.hpp"
+#include "io/Scene.hpp"
+
+namespace rheodem::io {
+
+void write_stress_csv(const std::string& path, const std::vector<core::StressSample>& samples);
+
+/// Everything summary.json holds besides the scene.
+struct RunReport {
+  std::size_t n_particles = 0;
+  double phi = 0.0;
+  core::Vec3 box_lengths;
+  double box_tilt = 0.0;
+  double strain = 0.0;  ///< accumulated strain at the end
+  std::int64_t steps = 0;
+  double dt = 0.0;
+  core::TimeStepLimits dt_limits;
+  double wall_seconds = 0.0;
+  core::PhaseTimers timers;
+  std::int64_t rebuilds = 0;
+  int ranks = 1;
+  std::string kernel;                           ///< which compiled pair-kernel variant ran
+  std::optional<analysis::SteadyState> steady;  ///< absent when the run was too short to average
+  std::string steady_error;                     ///< why `steady` is absent
+};
+
+void write_summary_json(const std::string& path, const Scene& scene, const RunReport& report);
+
+}  // namespace rheodem::io

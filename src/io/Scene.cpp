@@ -1,0 +1,368 @@
+#include "io/Scene.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+#include <sstream>
+#include <toml.hpp>
+
+#include "core/TimeStep.hpp"
+
+namespace rheodem::io {
+
+namespace {
+
+enum class Kind { Integer, Float, Boolean, String, Float3 };
+
+const char* kind_name(Kind k) {
+  switch (k) {
+    case Kind::Integer:
+      return "an integer";
+    case Kind::Float:
+      return "a number";
+    case Kind::Boolean:
+      return "true or false";
+    case Kind::String:
+      return "a string";
+    case Kind::Float3:
+      return "an array of 3 numbers";
+  }
+  return "?";
+}
+
+/// A parsed value of the key's kind.
+struct Value {
+  std::int64_t i = 0;
+  double f = 0.0;
+  bool b = false;
+  std::string s;
+  core::Vec3 v3;
+};
+
+struct KeySpec {
+  const char* name;  ///< "section.key"
+  Kind kind;
+  const char* default_text;
+  const char* meaning;
+  std::function<void(Scene&, const Value&)> apply;  ///< checks the range and stores; throws std::string on a bad value
+};
+
+[[noreturn]] void out_of_range(const char* what) {
+  throw std::string(what);
+}
+
+const std::vector<KeySpec>& key_table() {
+  static const std::vector<KeySpec> table = {
+      {"particles.count", Kind::Integer, "2000", "number of spheres N (random packing), N >= 2",
+       [](Scene& s, const Value& v) {
+         if (v.i < 2 || v.i > 2'000'000'000) out_of_range("must be an integer in [2, 2e9]");
+         s.count = static_cast<std::size_t>(v.i);
+       }},
+      {"particles.seed", Kind::Integer, "1", "seed of the random packing, >= 0",
+       [](Scene& s, const Value& v) {
+         if (v.i < 0) out_of_range("must be >= 0");
+         s.seed = static_cast<std::uint64_t>(v.i);
+       }},
+      {"particles.size_ratio", Kind::Float, "1.4", "large/small diameter ratio d_l/d_s, in [1, 10]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 1.0 && v.f <= 10.0)) out_of_range("must lie in [1, 10]");
+         s.size_ratio = v.f;
+       }},
+      {"packing.phi", Kind::Float, "0.5", "solid volume fraction of the random packing, 0 < phi < 0.74",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f < 0.74)) out_of_range("must lie in (0, 0.74)");
+         s.phi = v.f;
+       }},
+      {"initial.file", Kind::String, "\"\"",
+       "CSV of explicit particles (id,diameter,x,y,z,vx,vy,vz,wx,wy,wz); needs box.lengths",
+       [](Scene& s, const Value& v) { s.initial_file = v.s; }},
+      {"box.lengths", Kind::Float3, "cube", "box edges [Lx, Ly, Lz] in d_s (random packings keep their ratios)",
+       [](Scene& s, const Value& v) {
+         if (!(v.v3.x > 0 && v.v3.y > 0 && v.v3.z > 0) || !std::isfinite(v.v3.x + v.v3.y + v.v3.z))
+           out_of_range("must be three positive finite numbers");
+         s.box_lengths = v.v3;
+       }},
+      {"box.strain", Kind::Float, "0", "initial box strain xy/Ly, |strain Ly| <= Lx/2",
+       [](Scene& s, const Value& v) {
+         if (!(std::abs(v.f) <= 0.5)) out_of_range("must lie in [-0.5, 0.5]");
+         s.box_strain = v.f;
+       }},
+      {"contact.mu_p", Kind::Float, "1", "Coulomb friction coefficient mu_p >= 0 (0: frictionless)",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && std::isfinite(v.f))) out_of_range("must be a finite number >= 0");
+         s.mu_p = v.f;
+       }},
+      {"contact.kt_over_kn", Kind::Float, "0.2857142857", "tangential/normal stiffness k_t/k_n, in [0, 10]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && v.f <= 10.0)) out_of_range("must lie in [0, 10]");
+         s.kt_over_kn = v.f;
+       }},
+      {"fluid.eta_hat", Kind::Float, "0", "fluid viscosity eta_f / sqrt(k_n rho d) >= 0 (0: dry, no lubrication)",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && v.f <= 100.0)) out_of_range("must lie in [0, 100]");
+         s.eta_hat = v.f;
+       }},
+      {"fluid.tangential", Kind::Boolean, "true", "include the tangential lubrication force",
+       [](Scene& s, const Value& v) { s.tangential_lubrication = v.b; }},
+      {"fluid.surface_velocity", Kind::Boolean, "true",
+       "tangential lubrication from the relative surface velocity (false: the paper's v_i - v_j)",
+       [](Scene& s, const Value& v) { s.surface_velocity = v.b; }},
+      {"fluid.h_inner", Kind::Float, "0.001", "inner lubrication cut-off, in d_ij, 0 < h_inner < h_outer",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f < 1.0)) out_of_range("must lie in (0, 1)");
+         s.h_inner = v.f;
+       }},
+      {"fluid.h_outer", Kind::Float, "0.05", "outer lubrication cut-off, in d_ij, h_inner < h_outer <= 1",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f <= 1.0)) out_of_range("must lie in (0, 1]");
+         s.h_outer = v.f;
+       }},
+      {"shear.gammadot_hat", Kind::Float, "0", "shear rate gammadot sqrt(rho d^3 / k_n), in [0, 10] (0: no shear)",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && v.f <= 10.0)) out_of_range("must lie in [0, 10]");
+         s.gammadot_hat = v.f;
+       }},
+      {"run.strain", Kind::Float, "-", "total strain to run (sheared scenes), > 0",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && std::isfinite(v.f))) out_of_range("must be a finite number > 0");
+         s.strain = v.f;
+       }},
+      {"run.steps", Kind::Integer, "-", "number of steps to run (instead of run.strain), >= 1",
+       [](Scene& s, const Value& v) {
+         if (v.i < 1) out_of_range("must be >= 1");
+         s.steps = v.i;
+       }},
+      {"run.discard_strain", Kind::Float, "0", "start-up strain left out of the averages, >= 0 and < run.strain",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && std::isfinite(v.f))) out_of_range("must be a finite number >= 0");
+         s.discard_strain = v.f;
+       }},
+      {"run.discard_steps", Kind::Integer, "0", "start-up steps left out of the averages (unsheared scenes), >= 0",
+       [](Scene& s, const Value& v) {
+         if (v.i < 0) out_of_range("must be >= 0");
+         s.discard_steps = v.i;
+       }},
+      {"run.dt", Kind::Float, "automatic", "time step in t0 = sqrt(rho d^3 / k_n), > 0",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f <= 1.0)) out_of_range("must lie in (0, 1]");
+         s.dt = v.f;
+       }},
+      {"run.skin", Kind::Float, "0.1", "neighbour-list skin in d_s, in (0, 1]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f <= 1.0)) out_of_range("must lie in (0, 1]");
+         s.skin = v.f;
+       }},
+      {"run.sample_every", Kind::Integer, "50", "steps between stress samples, >= 1",
+       [](Scene& s, const Value& v) {
+         if (v.i < 1) out_of_range("must be >= 1");
+         s.sample_every = v.i;
+       }},
+      {"run.max_overlap", Kind::Float, "0.5", "overlap delta/d_ij at which the run stops as unstable, in (0, 2]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f <= 2.0)) out_of_range("must lie in (0, 2]");
+         s.max_overlap = v.f;
+       }},
+      {"run.progress_seconds", Kind::Float, "5", "seconds between progress lines (0: none), >= 0",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0)) out_of_range("must be >= 0");
+         s.progress_seconds = v.f;
+       }},
+  };
+  return table;
+}
+
+const KeySpec* find_key(const std::string& name) {
+  for (const auto& k : key_table())
+    if (name == k.name) return &k;
+  return nullptr;
+}
+
+std::string known_keys_hint(const std::string& section) {
+  std::string out;
+  for (const auto& k : key_table()) {
+    const std::string name = k.name;
+    if (section.empty() || name.rfind(section + ".", 0) == 0) out += (out.empty() ? "" : ", ") + name;
+  }
+  return out;
+}
+
+/// Converts a TOML value to the key's kind, or explains why it cannot.
+Value convert(const KeySpec& key, const toml::value& tv, const std::string& where) {
+  Value v;
+  auto wrong = [&]() -> SceneError { return SceneError(where + ": " + key.name + " must be " + kind_name(key.kind)); };
+  switch (key.kind) {
+    case Kind::Integer:
+      if (!tv.is_integer()) throw wrong();
+      v.i = tv.as_integer();
+      break;
+    case Kind::Float:
+      if (tv.is_floating())
+        v.f = tv.as_floating();
+      else if (tv.is_integer())
+        v.f = static_cast<double>(tv.as_integer());
+      else
+        throw wrong();
+      break;
+    case Kind::Boolean:
+      if (!tv.is_boolean()) throw wrong();
+      v.b = tv.as_boolean();
+      break;
+    case Kind::String:
+      if (!tv.is_string()) throw wrong();
+      v.s = tv.as_string().str;
+      break;
+    case Kind::Float3: {
+      if (!tv.is_array() || tv.as_array().size() != 3) throw wrong();
+      for (int a = 0; a < 3; ++a) {
+        const auto& e = tv.as_array()[static_cast<std::size_t>(a)];
+        if (e.is_floating())
+          v.v3[a] = e.as_floating();
+        else if (e.is_integer())
+          v.v3[a] = static_cast<double>(e.as_integer());
+        else
+          throw wrong();
+      }
+      break;
+    }
+  }
+  return v;
+}
+
+toml::value parse_toml(const std::string& text, const std::string& source) {
+  std::istringstream in(text);
+  try {
+    return toml::parse(in, source);
+  } catch (const std::exception& e) {
+    throw SceneError(source + ": not valid TOML:\n" + e.what());
+  }
+}
+
+/// Parses the value of an override: TOML syntax first ("1e-3", "true", "[1,2,3]", "\"a b\""), else a bare string.
+toml::value parse_override_value(const std::string& text) {
+  try {
+    std::istringstream in("v = " + text);
+    const toml::value doc = toml::parse(in, "--set");
+    return toml::find(doc, "v");
+  } catch (const std::exception&) {
+    return toml::value(text);
+  }
+}
+
+void check_consistency(Scene& s) {
+  if (s.h_inner >= s.h_outer)
+    throw SceneError(s.source + ": fluid.h_inner (" + std::to_string(s.h_inner) +
+                     ") must be smaller than fluid.h_outer (" + std::to_string(s.h_outer) + ")");
+  if (s.strain && s.steps) throw SceneError(s.source + ": give run.strain or run.steps, not both");
+  if (s.gammadot_hat > 0.0) {
+    if (!s.strain && !s.steps) throw SceneError(s.source + ": a sheared scene needs run.strain (or run.steps)");
+  } else {
+    if (s.strain) throw SceneError(s.source + ": run.strain needs shear.gammadot_hat > 0; use run.steps instead");
+    if (!s.steps) throw SceneError(s.source + ": an unsheared scene needs run.steps");
+    if (s.discard_strain > 0.0)
+      throw SceneError(s.source + ": run.discard_strain needs shear.gammadot_hat > 0; use run.discard_steps");
+  }
+  if (s.strain && s.discard_strain >= *s.strain)
+    throw SceneError(s.source + ": run.discard_strain (" + std::to_string(s.discard_strain) +
+                     ") must be smaller than run.strain (" + std::to_string(*s.strain) + ")");
+  if (s.steps && s.discard_steps >= *s.steps)
+    throw SceneError(s.source + ": run.discard_steps must be smaller than run.steps");
+  if (!s.initial_file.empty()) {
+    if (!s.box_lengths) throw SceneError(s.source + ": initial.file needs box.lengths (the box the particles fill)");
+    std::ifstream probe(s.initial_file);
+    if (!probe) throw SceneError(s.source + ": initial.file '" + s.initial_file + "' cannot be opened");
+  }
+  if (s.box_lengths && std::abs(s.box_strain * s.box_lengths->y) > 0.5 * s.box_lengths->x)
+    throw SceneError(s.source + ": box.strain * Ly must not exceed Lx / 2");
+}
+
+}  // namespace
+
+core::SimulationParams Scene::simulation_params(double d_min) const {
+  core::SimulationParams p;
+  p.contact.kn = 1.0;
+  p.contact.kt = kt_over_kn;
+  p.contact.mu_p = mu_p;
+  p.fluid.eta = eta_hat;
+  p.fluid.tangential = tangential_lubrication;
+  p.fluid.surface_velocity = surface_velocity;
+  p.fluid.h_inner = h_inner;
+  p.fluid.h_outer = h_outer;
+  p.shear_rate = gammadot_hat;
+  p.dt = dt ? *dt : core::automatic_time_step(p.contact, p.fluid, d_min).chosen;
+  p.skin = skin;
+  p.sample_every = static_cast<std::size_t>(sample_every);
+  p.max_overlap = max_overlap;
+  return p;
+}
+
+Scene parse_scene(const std::string& text, const std::string& source, const std::vector<std::string>& overrides) {
+  Scene scene;
+  scene.source = source;
+  scene.text = text;
+  scene.overrides = overrides;
+
+  // Collect (key -> value, where) from the file, then from the overrides, which win.
+  std::map<std::string, std::pair<toml::value, std::string>> given;
+  const toml::value doc = parse_toml(text, source);
+  if (!doc.is_table()) throw SceneError(source + ": a scene is a TOML table");
+  for (const auto& [section, body] : doc.as_table()) {
+    if (!body.is_table()) {
+      throw SceneError(source + ": top-level key '" + section +
+                       "' is not a section; known keys: " + known_keys_hint(""));
+    }
+    for (const auto& [key, value] : body.as_table()) given[section + "." + key] = {value, source};
+  }
+  for (const auto& o : overrides) {
+    const auto eq = o.find('=');
+    if (eq == std::string::npos || eq == 0) throw SceneError("--set '" + o + "': expected section.key=value");
+    const std::string name = o.substr(0, eq);
+    given[name] = {parse_override_value(o.substr(eq + 1)), "--set " + name};
+  }
+
+  for (const auto& [name, entry] : given) {
+    const KeySpec* key = find_key(name);
+    if (!key) {
+      const auto dot = name.find('.');
+      const std::string section = dot == std::string::npos ? name : name.substr(0, dot);
+      const std::string hint = known_keys_hint(section);
+      throw SceneError(
+          entry.second + ": unknown key '" + name + "'" +
+          (hint.empty() ? "; known keys: " + known_keys_hint("") : "; known keys in [" + section + "]: " + hint));
+    }
+    const Value v = convert(*key, entry.first, entry.second);
+    try {
+      key->apply(scene, v);
+    } catch (const std::string& why) {
+      throw SceneError(entry.second + ": " + name + " " + why);
+    }
+    // A relative initial.file in a scene file is relative to that file; on the command line, to the working dir.
+    if (name == "initial.file" && entry.second == source && !scene.initial_file.empty() &&
+        std::filesystem::path(scene.initial_file).is_relative()) {
+      scene.initial_file = (std::filesystem::path(source).parent_path() / scene.initial_file).string();
+    }
+  }
+  for (const auto& o : overrides) scene.text += "\n# --set " + o;
+  check_consistency(scene);
+  return scene;
+}
+
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides) {
+  std::ifstream in(path);
+  if (!in) throw SceneError("scene file '" + path + "' cannot be opened");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  return parse_scene(buffer.str(), path, overrides);
+}
+
+std::string describe_keys() {
+  std::ostringstream out;
+  for (const auto& k : key_table()) {
+    out << k.name << std::string(24 - std::min<std::size_t>(23, std::string(k.name).size()), ' ') << k.default_text
+        << std::string(14 - std::min<std::size_t>(13, std::string(k.default_text).size()), ' ') << k.meaning << "\n";
+  }
+  return out.str();
+}
+
+}  // namespace rheodem::io

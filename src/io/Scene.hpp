@@ -1,0 +1,73 @@
+// Scenes: TOML files holding every parameter of PHYSICS.md in its dimensionless groups.
+//
+// A scene is parsed once, with `--set section.key=value` overrides applied on top, into an immutable Scene that is
+// passed down. Every key is known (an unknown one is an error naming it), every value is type- and range-checked
+// here, before anything is written. docs/scene.md lists the keys; `rheodem keys` prints them.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "core/Params.hpp"
+#include "core/Vec3.hpp"
+
+namespace rheodem::io {
+
+/// A scene that cannot be run: the message names the key (or file and line) and what is allowed.
+class SceneError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+struct Scene {
+  std::string source;  ///< file name, for messages
+  std::string text;    ///< the scene as given (with overrides listed after it)
+  std::vector<std::string> overrides;
+
+  // [particles], [packing]
+  std::size_t count = 2000;
+  std::uint64_t seed = 1;
+  double size_ratio = 1.4;
+  double phi = 0.5;
+  // [initial]
+  std::string initial_file;  ///< CSV of explicit particles; empty for a random packing
+  // [box]
+  std::optional<core::Vec3> box_lengths;
+  double box_strain = 0.0;
+  // [contact], [fluid], [shear]
+  double mu_p = 1.0;
+  double kt_over_kn = 2.0 / 7.0;
+  double eta_hat = 0.0;
+  bool tangential_lubrication = true;
+  bool surface_velocity = true;
+  double h_inner = 0.001;
+  double h_outer = 0.05;
+  double gammadot_hat = 0.0;
+  // [run]
+  std::optional<double> strain;       ///< total strain to run
+  std::optional<std::int64_t> steps;  ///< or a number of steps
+  double discard_strain = 0.0;
+  std::int64_t discard_steps = 0;
+  std::optional<double> dt;  ///< explicit time step; automatic when absent
+  double skin = 0.1;
+  std::int64_t sample_every = 50;
+  double max_overlap = 0.5;
+  double progress_seconds = 5.0;
+
+  /// The engine parameters, with dt filled in (automatic when not given) from the smallest diameter d_min.
+  core::SimulationParams simulation_params(double d_min) const;
+};
+
+/// Reads `path`, applies `overrides` ("section.key=value", the value in TOML syntax or a bare string) and checks
+/// everything. Throws SceneError.
+Scene load_scene(const std::string& path, const std::vector<std::string>& overrides);
+/// Same, from TOML text already in memory.
+Scene parse_scene(const std::string& text, const std::string& source, const std::vector<std::string>& overrides);
+
+/// One line per known key: "section.key  type  default  meaning".
+std::string describe_keys();
+
+}  // namespace rheodem::io

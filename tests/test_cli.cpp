@@ -1,0 +1,99 @@
+// The command line as a user meets it: bad input refused with a clear message and nothing written, every summary
+// key present, the final state readable as an initial state, a blow-up stopped with the last good state on disk.
+#include <catch2/catch.hpp>
+
+#include "RunSupport.hpp"
+
+using namespace rheodem;
+using Catch::Matchers::Contains;
+
+namespace {
+const std::string kTiny =
+    "--set particles.count=200 --set run.strain=0.02 --set run.discard_strain=0.005 "
+    "--set shear.gammadot_hat=1e-3 --set run.sample_every=10";
+std::string scene() {
+  std::string quoted(1, '\'');  // built piecewise: GCC 12 warns falsely (-Wrestrict) on "literal" + std::string
+  quoted += test::scene_path("default.toml");
+  quoted += '\'';
+  return quoted;
+}
+}  // namespace
+
+TEST_CASE("bad input: a clear error naming the key, a non-zero exit, nothing written", "[cli]") {
+  const auto dir = test::work_dir("cli-bad");
+  const auto out = dir / "out";
+  struct Case {
+    std::string args, expect;
+  };
+  const std::vector<Case> cases = {
+      {"--set fluid.viscosity=1", "unknown key 'fluid.viscosity'"},
+      {"--set packing.phi=0.8", "packing.phi must lie in (0, 0.74)"},
+      {"--set fluid.eta_hat=-1", "fluid.eta_hat must lie in [0, 100]"},
+      {"--set particles.count=1", "particles.count must be an integer in [2, 2e9]"},
+      {"--set initial.file=/nonexistent.csv --set box.lengths=[5,5,5]", "'/nonexistent.csv' cannot be opened"},
+  };
+  for (const auto& c : cases) {
+    const auto r = test::run_rheodem("run " + scene() + " " + c.args + " --out '" + out.string() + "'", dir);
+    INFO(c.args << "\n" << r.err);
+    CHECK(r.exit_code == 2);
+    CHECK_THAT(r.err, Contains(c.expect));
+    CHECK_FALSE(std::filesystem::exists(out));
+  }
+  const auto missing = test::run_rheodem("run /nonexistent/scene.toml --out '" + out.string() + "'", dir);
+  CHECK(missing.exit_code == 2);
+  CHECK_THAT(missing.err, Contains("cannot be opened"));
+  CHECK_FALSE(std::filesystem::exists(out));
+}
+
+TEST_CASE("summary.json has every key, and the final state runs again as an initial state", "[cli]") {
+  const auto dir = test::work_dir("cli-summary");
+  const auto r = test::run_rheodem("run " + scene() + " " + kTiny + " --out '" + (dir / "a").string() + "'", dir);
+  INFO(r.out << r.err);
+  REQUIRE(r.exit_code == 0);
+  const std::string json = test::slurp(dir / "a" / "summary.json");
+  for (const char* key : {"phi", "gammadot_hat", "eta_hat", "St", "N", "steps", "strain", "dt", "wall_seconds",
+                          "particle_steps_per_second"}) {
+    CHECK_NOTHROW(test::json_number(json, key, false));
+  }
+  for (const char* key : {"sigma_xy", "pressure", "sigma_xy_contact", "sigma_xy_fluid", "sigma_xy_kinetic",
+                          "pressure_contact", "pressure_fluid", "pressure_kinetic", "eta_s", "mu", "I_V", "I_I"}) {
+    INFO(key);
+    const auto at = json.find(std::string("\"") + key + "\": {");
+    REQUIRE(at != std::string::npos);
+    CHECK(json.find("\"stderr\":", at) < json.find('}', at));
+    CHECK_NOTHROW(test::json_number(json, key));
+  }
+  CHECK(test::json_number(json, "N", false) == 200);
+  CHECK(test::json_number(json, "phi", false) == Approx(0.5));
+  const std::string stress = test::slurp(dir / "a" / "stress.csv");
+  CHECK_THAT(stress, Contains("step,time,strain"));
+
+  // Continue from final_state.csv: box and strain from its comment line.
+  const std::string state = test::slurp(dir / "a" / "final_state.csv");
+  const auto lx = state.find("lx=");
+  REQUIRE(lx != std::string::npos);
+  const double l = std::stod(state.substr(lx + 3));
+  const double strain = std::stod(state.substr(state.find("strain=") + 7));
+  std::ostringstream sets;
+  sets.precision(17);
+  sets << " --set initial.file='" << (dir / "a" / "final_state.csv").string() << "' --set box.lengths=[" << l << ","
+       << l << "," << l << "] --set box.strain=" << strain;
+  const auto again =
+      test::run_rheodem("run " + scene() + " " + kTiny + sets.str() + " --out '" + (dir / "b").string() + "'", dir);
+  INFO(again.err);
+  REQUIRE(again.exit_code == 0);
+  CHECK(test::json_number(test::slurp(dir / "b" / "summary.json"), "N", false) == 200);
+}
+
+TEST_CASE("an unstable run stops with a message naming the step and keeps the last good state", "[cli]") {
+  const auto dir = test::work_dir("cli-unstable");
+  // dt = 0.9 t0 is far beyond the contact limit (about 0.7 sqrt(m/k_n) per radian of the contact oscillation).
+  const auto r = test::run_rheodem(
+      "run " + scene() + " " + kTiny + " --set packing.phi=0.6 --set run.dt=0.9 --out '" + (dir / "out").string() + "'",
+      dir);
+  INFO(r.out << r.err);
+  CHECK(r.exit_code == 3);
+  CHECK_THAT(r.err, Contains("unstable at step"));
+  CHECK(std::filesystem::exists(dir / "out" / "last_good_state.csv"));
+  CHECK_FALSE(std::filesystem::exists(dir / "out" / "summary.json"));
+}

@@ -1,0 +1,171 @@
+// The engine end to end: closed-form lubrication approach, Lees–Edwards boundary, momentum, contact history.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+
+#include "TestSupport.hpp"
+#include "core/Packing.hpp"
+#include "core/Random.hpp"
+#include "io/ParticleCsv.hpp"
+#include "io/Scene.hpp"
+
+using namespace rheodem;
+using core::Vec3;
+
+namespace {
+std::filesystem::path scratch_dir(const std::string& name) {
+  auto dir = std::filesystem::temp_directory_path() / ("rheodem-test-" + name);
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  return dir;
+}
+
+std::vector<core::ParticleState> random_state(std::size_t n, double phi, std::uint64_t seed, core::Vec3* lengths,
+                                              double velocity_scale) {
+  core::PackingSpec spec;
+  spec.count = n;
+  spec.phi = phi;
+  spec.seed = seed;
+  const auto packing = core::generate_packing(spec);
+  *lengths = packing.lengths;
+  core::Random rng(seed + 100);
+  std::vector<core::ParticleState> ps;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 v{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
+    const Vec3 w{rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(-1, 1)};
+    ps.push_back(test::particle(static_cast<std::int64_t>(i), packing.diameters[i], packing.positions[i],
+                                velocity_scale * v, velocity_scale * w));
+  }
+  return ps;
+}
+}  // namespace
+
+TEST_CASE("head-on lubrication approach follows v(h) = v0 + (3 pi eta d_ij^2 / 2 m_red) ln(h0/h)", "[engine]") {
+  // Two unit spheres approaching head-on, from a CSV scene read by the same code as `rheodem run`.
+  const auto dir = scratch_dir("approach");
+  const double h0 = 0.02, u0 = -0.1, eta = 0.01;
+  {
+    std::ofstream csv(dir / "pair.csv");
+    csv.precision(17);
+    csv << io::kParticleCsvHeader << "\n";
+    csv << "0,1,4.5,5,5," << -0.5 * u0 << ",0,0,0,0,0\n";
+    csv << "1,1," << 5.5 + h0 << ",5,5," << 0.5 * u0 << ",0,0,0,0,0\n";
+    std::ofstream scene(dir / "scene.toml");
+    scene << "[initial]\nfile = \"pair.csv\"\n[box]\nlengths = [10, 10, 10]\n[fluid]\neta_hat = " << eta
+          << "\n[run]\nsteps = 40000\ndt = 1e-4\n";
+  }
+  const io::Scene scene = io::load_scene((dir / "scene.toml").string(), {});
+  const auto particles = io::read_particle_csv(scene.initial_file, *scene.box_lengths);
+  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  core::Simulation sim(scene.simulation_params(1.0), core::Box(*scene.box_lengths, 0.0), particles, exchange);
+
+  const double m_red = 0.5 * core::sphere_mass(1.0), d_ij = 0.5;
+  const double c = 3.0 * std::numbers::pi * eta * d_ij * d_ij / (2.0 * m_red);
+  int checked = 0;
+  double worst = 0.0;
+  for (int step = 0; step < *scene.steps; ++step) {
+    sim.step();
+    const auto& s = sim.store();
+    const std::size_t a = s.id[0] == 0 ? 0 : 1, b = 1 - a;
+    const double h = s.x[b].x - s.x[a].x - 1.0;
+    const double u = s.v[b].x - s.v[a].x;
+    if (u > -0.005) break;
+    if (step % 200 == 0) {
+      const double predicted = u0 + c * std::log(h0 / h);
+      worst = std::max(worst, std::abs(u - predicted) / (predicted - u0));
+      ++checked;
+    }
+    REQUIRE(h > 0.0005);  // stays above the inner cut-off: pure Eq. 1 lubrication
+  }
+  CHECK(checked > 10);
+  CHECK(worst < 2e-3);
+}
+
+TEST_CASE("a pair across the y boundary sees the Lees-Edwards shifted velocity", "[engine][halo]") {
+  const double gammadot = 0.01, L = 10.0;
+  const core::Box box({L, L, L}, gammadot, 0.2);
+  const Vec3 offset = (1.0 / std::sqrt(0.09 + 0.9216 + 0.01)) * 0.995 * Vec3{0.3, 0.96, 0.1};  // overlap 0.005
+  const Vec3 fluctuation_a{0.002, -0.001, 0.0005}, fluctuation_b{-0.001, 0.003, 0.0};
+  const Vec3 wa{0.01, 0.0, -0.02}, wb{0.0, 0.01, 0.03};
+  core::SimulationParams p;
+  p.fluid.eta = 0.01;
+  p.shear_rate = gammadot;
+  p.dt = 0.01;
+
+  auto force_on_a = [&](double ya) {
+    Vec3 xa{5.0, ya, 5.0}, xb = xa + offset;
+    Vec3 va = box.streaming_velocity(xa.y) + fluctuation_a, vb = box.streaming_velocity(xb.y) + fluctuation_b;
+    box.wrap(xb, vb);  // B as a user would give it: inside the box, with the velocity of its image
+    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    core::Simulation sim(p, box, {test::particle(0, 1.0, xa, va, wa), test::particle(1, 1.0, xb, vb, wb)}, exchange);
+    const auto& s = sim.store();
+    return std::pair{s.force[s.id[0] == 0 ? 0 : 1], s.torque[s.id[0] == 0 ? 0 : 1]};
+  };
+  const auto [f_interior, t_interior] = force_on_a(4.0);
+  const auto [f_across, t_across] = force_on_a(L - 0.3);  // B's image lies beyond the top face
+  REQUIRE(core::norm(f_interior) > 1e-4);
+  CHECK(core::norm(f_across - f_interior) < 1e-12 * core::norm(f_interior));
+  CHECK(core::norm(t_across - t_interior) < 1e-12 * core::norm(t_interior));
+}
+
+TEST_CASE("total momentum is conserved to round-off", "[engine]") {
+  Vec3 lengths;
+  const auto ps = random_state(300, 0.55, 5, &lengths, 0.01);
+  core::SimulationParams p;
+  p.fluid.eta = 0.01;
+  p.dt = 0.01;
+  p.skin = 0.02;
+  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  core::Simulation sim(p, core::Box(lengths, 0.0), ps, exchange);
+  const Vec3 p0 = sim.owned_momentum();
+  double scale = 0.0;
+  for (const auto& q : ps) scale += core::sphere_mass(q.diameter) * core::norm(q.velocity);
+  for (int k = 0; k < 500; ++k) sim.step();
+  REQUIRE(sim.rebuild_count() > 2);
+  CHECK(core::norm(sim.owned_momentum() - p0) < 1e-13 * scale);
+}
+
+TEST_CASE("contact history survives neighbour-list rebuilds and a box flip", "[engine][history]") {
+  Vec3 lengths;
+  const auto ps = random_state(300, 0.58, 9, &lengths, 0.0);
+  const double gammadot = 0.01;
+  core::SimulationParams p;
+  p.fluid.eta = 0.002;
+  p.shear_rate = gammadot;
+  p.dt = 0.02;
+  // Shear from rest to strain 0.48, then continue for 400 steps (strain 0.08) through the flip at 0.5 twice:
+  // with a skin so large that the list is hardly rebuilt, and with a small skin and frequent re-sorting.
+  std::vector<core::ParticleState> start;
+  core::Box box(lengths, gammadot, 0.0);
+  {
+    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    core::Simulation warmup(p, box, ps, exchange);
+    while (warmup.box().strain() < 0.48) warmup.step();
+    start = warmup.owned_state();
+    box = warmup.box();
+  }
+  auto run = [&](double skin, std::size_t sort_every) {
+    core::SimulationParams q = p;
+    q.skin = skin;
+    q.sort_every = sort_every;
+    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    core::Simulation sim(q, box, start, exchange);
+    for (int k = 0; k < 400; ++k) sim.step();
+    REQUIRE(sim.box().flip_count() == 1);
+    auto state = sim.owned_state();
+    std::sort(state.begin(), state.end(), [](auto& a, auto& b) { return a.id < b.id; });
+    return std::tuple{state, sim.rebuild_count(), sim.box()};
+  };
+  const auto [few, few_rebuilds, final_box] = run(0.4, 0);
+  const auto [many, many_rebuilds, unused] = run(0.01, 3);
+  CHECK(many_rebuilds > 20);
+  CHECK(many_rebuilds > 5 * few_rebuilds);
+  double worst = 0.0;
+  for (std::size_t i = 0; i < few.size(); ++i) {
+    REQUIRE(few[i].id == many[i].id);
+    worst = std::max(worst, core::norm(test::min_image(final_box, few[i].position, many[i].position)));
+  }
+  CHECK(worst < 1e-9);
+}

@@ -1,0 +1,105 @@
+// Scene parsing: every key checked, with errors that name the key and the allowed range.
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+
+#include "io/ParticleCsv.hpp"
+#include "io/Scene.hpp"
+
+using namespace rheodem;
+using Catch::Matchers::Contains;
+
+namespace {
+const char* kBase =
+    "[packing]\nphi = 0.5\n[fluid]\neta_hat = 2.15e-3\n[shear]\ngammadot_hat = 1e-3\n[run]\nstrain = 2\n";
+io::Scene parse(const std::string& text, std::vector<std::string> overrides = {}) {
+  return io::parse_scene(text, "test.toml", overrides);
+}
+}  // namespace
+
+TEST_CASE("a valid scene is parsed into its parameters", "[scene]") {
+  const io::Scene s = parse(kBase);
+  CHECK(s.phi == 0.5);
+  CHECK(s.eta_hat == 2.15e-3);
+  CHECK(s.gammadot_hat == 1e-3);
+  CHECK(*s.strain == 2.0);
+  CHECK(s.count == 2000);
+  const auto p = s.simulation_params(1.0);
+  CHECK(p.fluid.eta == 2.15e-3);
+  CHECK(p.contact.kt == Approx(2.0 / 7.0));
+  CHECK(p.dt > 0.0);
+}
+
+TEST_CASE("--set overrides any key, in TOML syntax or as a bare string", "[scene]") {
+  const io::Scene s = parse(kBase, {"packing.phi=0.6", "particles.count=500", "fluid.tangential=false",
+                                    "box.lengths=[10, 12, 14]", "run.dt=0.01"});
+  CHECK(s.phi == 0.6);
+  CHECK(s.count == 500);
+  CHECK_FALSE(s.tangential_lubrication);
+  CHECK(s.box_lengths->y == 12.0);
+  CHECK(*s.dt == 0.01);
+  CHECK_THAT(s.text, Contains("--set packing.phi=0.6"));
+}
+
+TEST_CASE("unknown keys are errors that name the key and list the known ones", "[scene]") {
+  CHECK_THROWS_WITH(parse(std::string(kBase) + "[fluid]\nviscosity = 1\n"), Contains("not valid TOML"));
+  CHECK_THROWS_WITH(parse(kBase, {"fluid.viscosity=1"}),
+                    Contains("unknown key 'fluid.viscosity'") && Contains("fluid.eta_hat"));
+  CHECK_THROWS_WITH(parse(std::string(kBase) + "[solver]\nx = 1\n"), Contains("unknown key 'solver.x'"));
+  CHECK_THROWS_WITH(parse("phi = 0.5\n[run]\nsteps = 1\n"), Contains("'phi' is not a section"));
+}
+
+TEST_CASE("wrong types and impossible values name the key and the allowed range", "[scene]") {
+  CHECK_THROWS_WITH(parse(kBase, {"packing.phi=0.74"}), Contains("packing.phi") && Contains("(0, 0.74)"));
+  CHECK_THROWS_WITH(parse(kBase, {"packing.phi=0"}), Contains("packing.phi"));
+  CHECK_THROWS_WITH(parse(kBase, {"fluid.eta_hat=-1e-3"}), Contains("fluid.eta_hat") && Contains("[0, 100]"));
+  CHECK_THROWS_WITH(parse(kBase, {"particles.count=1"}), Contains("particles.count") && Contains("[2, 2e9]"));
+  CHECK_THROWS_WITH(parse(kBase, {"particles.count=2.5"}), Contains("particles.count must be an integer"));
+  CHECK_THROWS_WITH(parse(kBase, {"packing.phi=dense"}), Contains("packing.phi must be a number"));
+  CHECK_THROWS_WITH(parse(kBase, {"box.lengths=[1, 2]"}), Contains("box.lengths must be an array of 3 numbers"));
+  CHECK_THROWS_WITH(parse(kBase, {"run.discard_strain=3"}), Contains("run.discard_strain"));
+  CHECK_THROWS_WITH(parse(kBase, {"run.steps=10"}), Contains("not both"));
+  CHECK_THROWS_WITH(parse(kBase, {"fluid.h_inner=0.1"}), Contains("fluid.h_inner"));
+  CHECK_THROWS_WITH(parse(kBase, {"noequals"}), Contains("expected section.key=value"));
+  CHECK_THROWS_WITH(parse("[shear]\ngammadot_hat = 0\n[run]\nstrain = 1\n"), Contains("run.steps"));
+}
+
+TEST_CASE("a missing initial file or scene file is a clear error", "[scene]") {
+  CHECK_THROWS_WITH(parse(kBase, {"initial.file=/nonexistent/p.csv", "box.lengths=[5,5,5]"}),
+                    Contains("/nonexistent/p.csv") && Contains("cannot be opened"));
+  CHECK_THROWS_WITH(parse(kBase, {"initial.file=x.csv"}), Contains("needs box.lengths"));
+  CHECK_THROWS_WITH(io::load_scene("/nonexistent/scene.toml", {}), Contains("cannot be opened"));
+}
+
+TEST_CASE("particle CSV errors name the file and line", "[scene][csv]") {
+  const auto path = (std::filesystem::temp_directory_path() / "rheodem-test-bad.csv").string();
+  auto write = [&](const std::string& body) {
+    std::ofstream out(path);
+    out << body;
+  };
+  const std::string header = std::string(io::kParticleCsvHeader) + "\n";
+  const core::Vec3 box{5, 5, 5};
+  write("id,d,x\n");
+  CHECK_THROWS_WITH(io::read_particle_csv(path, box), Contains(":1: expected the header"));
+  write(header + "0,1,1,1,1,0,0,0,0,0,0\n1,1,2,2,2,0,0,0,0,0\n");
+  CHECK_THROWS_WITH(io::read_particle_csv(path, box), Contains(":3: expected 11"));
+  write(header + "0,1,1,1,1,0,0,0,0,0,0\n0,1,2,2,2,0,0,0,0,0,0\n");
+  CHECK_THROWS_WITH(io::read_particle_csv(path, box), Contains("duplicate id 0"));
+  write(header + "0,1,1,1,1,0,0,0,0,0,0\n1,-1,2,2,2,0,0,0,0,0,0\n");
+  CHECK_THROWS_WITH(io::read_particle_csv(path, box), Contains("diameter must be > 0"));
+  write(header + "0,1,1,1,1,0,0,0,0,0,0\n1,1,2,7,2,0,0,0,0,0,0\n");
+  CHECK_THROWS_WITH(io::read_particle_csv(path, box), Contains("position y = 7 lies outside the box"));
+  write(header + "0,1,1,1,1,0,0,0,0,0,0\n1,1,2,2,abc,0,0,0,0,0,0\n");
+  CHECK_THROWS_WITH(io::read_particle_csv(path, box), Contains("column 5"));
+  // A written state reads back bit for bit.
+  std::vector<core::ParticleState> ps = {{3, 1.4, {0.1, 1.0 / 3.0, 4.9}, {1e-7, -2.5, 0}, {0, 0, std::acos(-1.0)}},
+                                         {1, 1.0, {2, 2, 2}, {}, {}}};
+  io::write_particle_csv(path, ps, {"a comment"});
+  const auto back = io::read_particle_csv(path, box);
+  REQUIRE(back.size() == 2);
+  CHECK(back[0].id == 1);
+  CHECK(back[1].position.y == ps[0].position.y);
+  CHECK(back[1].omega.z == ps[0].omega.z);
+  CHECK(back[1].velocity.x == ps[0].velocity.x);
+  CHECK_FALSE(std::filesystem::exists(path + ".tmp"));
+}
