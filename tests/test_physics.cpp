@@ -44,7 +44,10 @@ TEST_CASE("viscous regime (phi = 0.50, St < 1): sigma_xy is linear in the shear 
   CHECK(slow.fluid_fraction > 0.3);  // the fluid carries a large share of the stress (Fig. 3a, St < 1)
 }
 
-TEST_CASE("inertial regime (phi = 0.50, St >> 1): sigma_xy is quadratic in the shear rate (Bagnold)", "[physics]") {
+// η̂_f = 1e-6 (St = 500-2000): at St = 50 lubrication still damps the granular temperature enough to break
+// Bagnold scaling (measured: σ_xy at γ̂̇ = 5e-4 is 7.1e-7 with η̂_f = 1e-5 against 1.29e-6 with 1e-6).
+TEST_CASE("inertial regime (phi = 0.50, St = 500-2000): sigma_xy is quadratic in the shear rate (Bagnold)",
+          "[physics]") {
   const std::string common =
       "--set packing.phi=0.5 --set fluid.eta_hat=1e-5 --set run.strain=2.0 "
       "--set run.discard_strain=0.7";

@@ -103,11 +103,16 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # ---------------------------------------------------------------------------- input
 def read_state(path):
     with open(path) as fh:
-        header = fh.readline().strip().split(",")
+        skip = 1
+        line = fh.readline()
+        while line.startswith("#"):  # rheodem writes the box and strain as a comment line first
+            skip += 1
+            line = fh.readline()
+        header = line.strip().split(",")
     want = ["id", "diameter", "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"]
     if [h.strip() for h in header] != want:
         raise SystemExit("%s: header must be %s, got %s" % (path, ",".join(want), ",".join(header)))
-    a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    a = np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
     if a.shape[1] != len(want):
         raise SystemExit("%s: expected %d columns, got %d" % (path, len(want), a.shape[1]))
     return {

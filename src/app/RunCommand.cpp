@@ -164,6 +164,9 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   report.dt_limits = limits;
   report.wall_seconds = wall;
   report.rebuilds = sim.rebuild_count();
+  report.neighbor_pairs_per_particle =
+      static_cast<double>(exchange.sum_all(static_cast<std::int64_t>(sim.pair_count()))) /
+      static_cast<double>(init.particles.size());
   report.ranks = mpi.size();
   report.kernel = kernel_name(params);
   try {

@@ -39,6 +39,8 @@ int main(int argc, char** argv) {
   } catch (const std::exception& e) {
     std::cerr << "rheodem: error: " << e.what() << std::endl;
     code = 1;
+    // An error that only some ranks see must not leave the others waiting in a collective.
+    if (mpi.size() > 1) MPI_Abort(mpi.comm(), code);
   }
   return code;
 }

@@ -60,7 +60,7 @@ void Simulation::rebuild() {
 
   store_.clear_ghosts();
   exchange_.migrate(store_, box_);
-  if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0 && rebuilds_ > 0) {
+  if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0) {
     store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
   }
   exchange_.build_halo(store_, box_, list_cutoff());

@@ -105,6 +105,7 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("output", r.timers.output)
       .end_object();
   json.value("neighbor_rebuilds", r.rebuilds);
+  json.value("neighbor_pairs_per_particle", r.neighbor_pairs_per_particle);
   json.value("ranks", static_cast<std::int64_t>(r.ranks));
   json.value("kernel", r.kernel);
   json.value("version", "rheodem " RHEODEM_VERSION);

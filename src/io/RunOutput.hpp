@@ -27,6 +27,7 @@ struct RunReport {
   double wall_seconds = 0.0;
   core::PhaseTimers timers;
   std::int64_t rebuilds = 0;
+  double neighbor_pairs_per_particle = 0.0;  ///< half-list entries per particle at the end
   int ranks = 1;
   std::string kernel;                           ///< which compiled pair-kernel variant ran
   std::optional<analysis::SteadyState> steady;  ///< absent when the run was too short to average
