@@ -29,6 +29,9 @@ CASES = {
     # contact-limited step: dense, nearly dry, rate-independent regime
     "quasistatic": ["packing.phi=0.62", "fluid.eta_hat=2e-5", "shear.gammadot_hat=1e-3", "run.strain=0.6",
                     "run.discard_strain=0.2"],
+    # soft, intermediate regime (gammadot_hat -> 1, small eta_hat)
+    "intermediate": ["packing.phi=0.5", "fluid.eta_hat=5e-5", "shear.gammadot_hat=0.2", "run.strain=10",
+                     "run.discard_strain=3", "run.sample_every=5"],
     # contact-limited step: collisional regime
     "inertial": ["packing.phi=0.5", "fluid.eta_hat=1e-6", "shear.gammadot_hat=2e-3", "run.strain=1.5",
                  "run.discard_strain=0.5"],
@@ -51,7 +54,7 @@ def run(exe, sets, out):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
-    ap.add_argument("--cases", default="viscous,quasistatic,inertial")
+    ap.add_argument("--cases", default="viscous,quasistatic,inertial,intermediate")
     ap.add_argument("--factors", default="0.25,0.5,1,2,4,8")
     ap.add_argument("--count", type=int, default=1000)
     ap.add_argument("--json", default=None)
@@ -68,6 +71,9 @@ def main():
         ref = None
         for f in sorted(map(float, args.factors.split(","))):
             s = run(args.rheodem, base + [f"run.dt={f * dt_auto!r}"], os.path.join(work, f"{case}-{f}"))
+            if s is not None and "sigma_xy" not in s:
+                print(f"| {f:g} | {f * dt_auto:.4g} | yes | {s['wall_seconds']:.1f} | too few samples | | | |")
+                continue
             if s is None:
                 print(f"| {f:g} | {f * dt_auto:.4g} | no | | | | | |", flush=True)
                 results.append({"case": case, "factor": f, "dt": f * dt_auto, "stable": False})

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <numbers>
+#include <optional>
 #include <sstream>
 
 #include "analysis/Rheology.hpp"
@@ -90,16 +91,17 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     solid_volume += std::numbers::pi * p.diameter * p.diameter * p.diameter / 6.0;
   }
   const core::SimulationParams params = scene.simulation_params(d_min);
-  const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min);
+  const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
   const core::Box box(init.lengths, params.shear_rate, scene.box_strain);
   const double phi = solid_volume / box.volume();
   if (!(phi < 0.74)) {
     throw io::SceneError(scene.source + ": the particles fill phi = " + std::to_string(phi) +
                          " of the box (must be < 0.74); check box.lengths");
   }
-  if (scene.dt && *scene.dt > 3.0 * limits.chosen && root) {
-    std::cerr << "rheodem: warning: run.dt = " << *scene.dt << " exceeds 3x the automatic limit " << limits.chosen
-              << " (" << limits.limited_by << "); the run may go unstable\n";
+  if (scene.dt && *scene.dt > 2.0 * limits.chosen && root) {
+    std::cerr << "rheodem: warning: run.dt = " << *scene.dt << " exceeds 2x the automatic step " << limits.chosen
+              << " (" << limits.limited_by << " limit); beyond that the stresses were measured to go wrong or the "
+              << "run unstable (bench/bench_accuracy.py)\n";
   }
   const std::int64_t n_steps =
       scene.steps ? *scene.steps
@@ -109,7 +111,14 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
       options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
 
   comm::HaloExchange exchange(mpi.comm());
-  core::Simulation sim(params, box, init.particles, exchange);  // checks box size against the cut-off
+  // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces.
+  std::optional<core::Simulation> constructed;
+  try {
+    constructed.emplace(params, box, init.particles, exchange);
+  } catch (const std::exception& e) {
+    throw io::SceneError(std::string("the initial state cannot be run: ") + e.what());
+  }
+  core::Simulation& sim = *constructed;
 
   // Input is valid: only now is anything written.
   std::filesystem::create_directories(out_dir);

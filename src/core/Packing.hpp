@@ -25,10 +25,16 @@ struct Packing {
   Vec3 lengths;  ///< box edges; particles lie in [0, L) on each axis
   std::vector<Vec3> positions;
   std::vector<double> diameters;
-  double max_overlap_fraction = 0;  ///< largest overlap δ / d_ij left in the packing (0 below jamming)
+  /// Largest overlap δ / d_ij left in the packing, d_ij = d_i d_j / (d_i + d_j), over all pairs and periodic images.
+  /// Exactly 0 for φ ≤ 0.635 (ratio 1.4, box edges of a few d_l or more); around jamming (φ ≈ 0.64) it can be ~1e-9 or
+  /// ~1e-3; at φ = 0.68 it is 0.08 – 0.17 for N = 500 … 30000 (mean overlap ≈ 0.02).
+  double max_overlap_fraction = 0;
 };
 
-/// Generates a packing. Throws std::invalid_argument for impossible specs (N < 2, φ outside (0, 0.74), ratio ≤ 0).
+/// Generates a packing (method and trade-offs: Packing.cpp). Throws std::invalid_argument, naming the field, for
+/// impossible specs: N < 2, φ outside (0, 0.74), ratio ≤ 0 or non-finite, an aspect component ≤ 0 or non-finite, or
+/// a box edge below 1/8 of the neighbour cut-off (≈ 0.2 d_s: extreme aspect). The species are shuffled over the
+/// indices. With one compiler and platform the same spec gives a bitwise identical packing.
 Packing generate_packing(const PackingSpec& spec);
 
 }  // namespace rheodem::core

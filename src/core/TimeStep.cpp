@@ -8,7 +8,8 @@
 
 namespace rheodem::core {
 
-TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& fluid, double d_min) {
+TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& fluid, double d_min,
+                                   double shear_rate) {
   TimeStepLimits limits;
   const double m_min = sphere_mass(d_min);
   limits.contact = kContactStepFraction * std::sqrt(m_min / contact.kn);
@@ -19,9 +20,17 @@ TimeStepLimits automatic_time_step(const ContactParams& contact, const Lubricati
     const double damping = 1.5 * std::numbers::pi * fluid.eta * d_ij * d_ij / (fluid.h_inner * d_ij);
     limits.lubrication = kLubricationStepFraction * 2.0 * m_red / damping;
   }
-  const bool lub_limits = limits.lubrication < limits.contact;
-  limits.chosen = lub_limits ? limits.lubrication : limits.contact;
-  limits.limited_by = lub_limits ? "lubrication" : "contact";
+  limits.shear = shear_rate > 0.0 ? kShearStepFraction / shear_rate : std::numeric_limits<double>::infinity();
+  limits.chosen = limits.contact;
+  limits.limited_by = "contact";
+  if (limits.lubrication < limits.chosen) {
+    limits.chosen = limits.lubrication;
+    limits.limited_by = "lubrication";
+  }
+  if (limits.shear < limits.chosen) {
+    limits.chosen = limits.shear;
+    limits.limited_by = "shear";
+  }
   return limits;
 }
 

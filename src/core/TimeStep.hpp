@@ -1,9 +1,18 @@
-// Automatic time step: the smaller of the contact and the lubrication-damping stability limits.
+// Automatic time step: the smallest of three limits, for the lightest pair (two spheres of the smallest diameter).
 //
-//   contact:      dt_c = f_c sqrt(m_min / k_n)                 (the stiffest, lightest contact)
-//   lubrication:  dt_l = f_l 2 m_red / c,  c = 3π η d_ij² / (2 h_in)   (explicit damping at the inner cut-off)
-// for the lightest pair. The fractions are chosen from measured stability limits (bench/stability.sh and
-// docs/time-step.md): f_c = 0.05 and f_l = 0.2 leave a margin of about 3-5x below the largest stable dt.
+//   contact:      dt_c = f_c sqrt(m_min / k_n)                       (the stiffest, lightest contact)
+//   lubrication:  dt_l = f_l 2 m_red / c,  c = 3π η d_ij² / (2 h_in)  (explicit damping at the inner cut-off)
+//   shear:        dt_s = f_s / γ̇                                      (strain per step)
+//
+// The fractions come from bench/bench_accuracy.py (1000 spheres, table in bench/README.md):
+//   - f_c = 0.1: dense (φ = 0.62) and collisional (φ = 0.5, St ≈ 2000) flows keep σ_xy and P within their
+//     statistical errors up to 6x this step and go unstable between 8x and 12x (with 0.05 as the base, 12x was
+//     biased and 16x unstable), close to the velocity-Verlet bound ω dt < 2 for a sphere held by several contacts.
+//   - f_l = 0.2: in the viscous regime (φ = 0.5, η̂ = 2.15e-3) 2x this step reproduces σ_xy to 1e-3; 4x gives a
+//     wrong, negative pressure without blowing up (over-corrected damping), 8x blows up.
+//   - f_s = 0.01: in the soft, intermediate regime (φ = 0.5, η̂ = 5e-5, γ̂̇ = 0.2) the contact step 0.072 biases P
+//     by −2% (3 standard errors) and 0.036 by −0.8%; 0.01/γ̇ = 0.05 there. A pair one diameter apart in the
+//     gradient direction then moves 0.01 d relative to each other per step.
 #pragma once
 
 #include <string>
@@ -15,14 +24,17 @@ namespace rheodem::core {
 struct TimeStepLimits {
   double contact = 0.0;
   double lubrication = 0.0;  ///< infinity without lubrication
+  double shear = 0.0;        ///< infinity without shear
   double chosen = 0.0;
   std::string limited_by;  ///< "contact" or "lubrication"
 };
 
-inline constexpr double kContactStepFraction = 0.05;
+inline constexpr double kContactStepFraction = 0.1;
 inline constexpr double kLubricationStepFraction = 0.2;
+inline constexpr double kShearStepFraction = 0.01;
 
 /// Limits for a scene whose smallest diameter is d_min (the lightest pair is two of those).
-TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& fluid, double d_min);
+TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& fluid, double d_min,
+                                   double shear_rate);
 
 }  // namespace rheodem::core

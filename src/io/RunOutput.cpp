@@ -95,6 +95,7 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("automatic", !scene.dt.has_value())
       .value("contact_limit", r.dt_limits.contact)
       .value("lubrication_limit", r.dt_limits.lubrication)
+      .value("shear_limit", r.dt_limits.shear)
       .value("limited_by", scene.dt ? std::string("run.dt") : r.dt_limits.limited_by)
       .end_object();
   json.begin_object("timers_seconds")

@@ -159,7 +159,7 @@ const std::vector<KeySpec>& key_table() {
          if (v.i < 1) out_of_range("must be >= 1");
          s.sample_every = v.i;
        }},
-      {"run.max_overlap", Kind::Float, "0.5", "overlap delta/d_ij at which the run stops as unstable, in (0, 2]",
+      {"run.max_overlap", Kind::Float, "1", "overlap delta/d_ij at which the run stops as unstable, in (0, 2]",
        [](Scene& s, const Value& v) {
          if (!(v.f > 0.0 && v.f <= 2.0)) out_of_range("must lie in (0, 2]");
          s.max_overlap = v.f;
@@ -290,7 +290,7 @@ core::SimulationParams Scene::simulation_params(double d_min) const {
   p.fluid.h_inner = h_inner;
   p.fluid.h_outer = h_outer;
   p.shear_rate = gammadot_hat;
-  p.dt = dt ? *dt : core::automatic_time_step(p.contact, p.fluid, d_min).chosen;
+  p.dt = dt ? *dt : core::automatic_time_step(p.contact, p.fluid, d_min, gammadot_hat).chosen;
   p.skin = skin;
   p.sample_every = static_cast<std::size_t>(sample_every);
   p.max_overlap = max_overlap;

@@ -54,7 +54,7 @@ struct Scene {
   std::optional<double> dt;  ///< explicit time step; automatic when absent
   double skin = 0.1;
   std::int64_t sample_every = 50;
-  double max_overlap = 0.5;
+  double max_overlap = 1.0;
   double progress_seconds = 5.0;
 
   /// The engine parameters, with dt filled in (automatic when not given) from the smallest diameter d_min.
