@@ -84,3 +84,21 @@ TEST_CASE("a box flip leaves every pair distance and relative velocity unchanged
     CHECK(core::norm(value.second - it->second.second) < 1e-12);
   }
 }
+
+TEST_CASE("wrapping into the orthogonal cell keeps the tilt shift at round-off edges", "[box]") {
+  const double gammadot = 0.01;
+  const Box box({10.0, 10.0, 10.0}, gammadot, 0.3);  // tilt 3
+  Vec3 x{5.0, -1e-16, 5.0}, v{0.0, 0.0, 0.0};
+  const core::Int3 n = box.wrap_orthogonal(x, v);
+  // Either still at y ≈ 0 with no shift, or one image up with the tilt and velocity shift applied: never half.
+  if (n.y == 0) {
+    CHECK(x.x == Approx(5.0));
+    CHECK(v.x == 0.0);
+  } else {
+    CHECK(n.y == -1);
+    CHECK(x.x == Approx(8.0));
+    CHECK(v.x == Approx(gammadot * 10.0));
+  }
+  CHECK(x.y >= 0.0);
+  CHECK(x.y < 10.0);
+}

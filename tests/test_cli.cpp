@@ -97,3 +97,24 @@ TEST_CASE("an unstable run stops with a message naming the step and keeps the la
   CHECK(std::filesystem::exists(dir / "out" / "last_good_state.csv"));
   CHECK_FALSE(std::filesystem::exists(dir / "out" / "summary.json"));
 }
+
+TEST_CASE("the last good state of an unstable run is a valid initial state", "[cli]") {
+  const auto dir = test::work_dir("cli-last-good");
+  const auto r = test::run_rheodem(
+      "run " + scene() + " " + kTiny + " --set packing.phi=0.6 --set run.dt=0.9 --out '" + (dir / "out").string() + "'",
+      dir);
+  REQUIRE(r.exit_code == 3);
+  const std::string state = test::slurp(dir / "out" / "last_good_state.csv");
+  const auto lx = state.find("lx=");
+  REQUIRE(lx != std::string::npos);
+  const double l = std::stod(state.substr(lx + 3));
+  const double strain = std::stod(state.substr(state.find("strain=") + 7));
+  std::ostringstream sets;
+  sets.precision(17);
+  sets << " --set initial.file='" << (dir / "out" / "last_good_state.csv").string() << "' --set box.lengths=[" << l
+       << "," << l << "," << l << "] --set box.strain=" << strain;
+  const auto again =
+      test::run_rheodem("run " + scene() + " " + kTiny + sets.str() + " --out '" + (dir / "again").string() + "'", dir);
+  INFO(again.err);
+  CHECK(again.exit_code == 0);
+}

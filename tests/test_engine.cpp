@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <numbers>
 
 #include "TestSupport.hpp"
@@ -168,4 +169,52 @@ TEST_CASE("contact history survives neighbour-list rebuilds and a box flip", "[e
     worst = std::max(worst, core::norm(test::min_image(final_box, few[i].position, many[i].position)));
   }
   CHECK(worst < 1e-9);
+}
+
+TEST_CASE("the first force evaluation does not advance the tangential history", "[engine][history]") {
+  core::SimulationParams p;
+  p.dt = 0.01;
+  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  // In contact (overlap 0.01), sliding tangentially at 0.1: F^t must start at zero and grow by k_t v dt per step.
+  core::Simulation sim(
+      p, core::Box({10, 10, 10}, 0.0),
+      {test::particle(0, 1.0, {4.5, 5, 5}, {0, 0.05, 0}), test::particle(1, 1.0, {5.49, 5, 5}, {0, -0.05, 0})},
+      exchange);
+  const auto& s = sim.store();
+  CHECK(s.force[0].y == 0.0);
+  sim.step();
+  CHECK(std::abs(s.force[s.id[0] == 0 ? 0 : 1].y) == Approx(2.0 / 7.0 * 0.1 * 0.01).epsilon(0.05));
+}
+
+TEST_CASE("unwrapped positions stay continuous through wraps and box flips", "[engine][box]") {
+  Vec3 lengths;
+  const auto ps = random_state(200, 0.5, 4, &lengths, 0.0);
+  core::SimulationParams p;
+  p.fluid.eta = 0.002;
+  p.shear_rate = 0.05;
+  p.dt = 0.02;
+  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  core::Box box(lengths, p.shear_rate, 0.0);
+  std::vector<core::ParticleState> start;
+  for (const auto& q : ps) {
+    core::ParticleState r = q;
+    r.velocity = box.streaming_velocity(q.position.y);
+    start.push_back(r);
+  }
+  core::Simulation sim(p, box, start, exchange);
+  auto unwrapped = [&]() {
+    std::map<std::int64_t, Vec3> out;
+    const auto& s = sim.store();
+    for (std::size_t i = 0; i < s.n_owned(); ++i) out[s.id[i]] = s.x[i] + sim.box().image_shift(s.image[i]);
+    return out;
+  };
+  auto before = unwrapped();
+  double worst = 0.0;
+  while (sim.box().flip_count() < 2) {
+    sim.step();
+    auto now = unwrapped();
+    for (const auto& [id, x] : now) worst = std::max(worst, core::norm(x - before[id]));
+    before = std::move(now);
+  }
+  CHECK(worst < 0.1);  // no jump by a box length or a tilt
 }

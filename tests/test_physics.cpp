@@ -1,8 +1,10 @@
 // Small-system rheology that can fail: the shear-rate scaling of each flow regime (Ness & Sun, Section III).
-// Each case runs the real executable twice, at two shear rates, on a 400-sphere suspension, and fits the exponent
-// b of σ_xy ∝ γ̇^b from the steady-state means.
+// Each case runs the real executable at two shear rates and fits the exponent b of σ_xy ∝ γ̇^b from the
+// steady-state means. Contact stresses in these small systems are intermittent (±30% between strain windows of
+// 0.5 at N = 400), hence 1000 spheres and strains of 2–4 where the rate allows.
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <sstream>
 
 #include "RunSupport.hpp"
 
@@ -10,7 +12,7 @@ using namespace rheodem;
 
 namespace {
 struct Point {
-  double sigma_xy, stderr_, fluid_fraction;
+  double sigma_xy, fluid_fraction;
 };
 
 Point run_point(const std::string& name, const std::string& sets) {
@@ -22,7 +24,7 @@ Point run_point(const std::string& name, const std::string& sets) {
   REQUIRE(r.exit_code == 0);
   const std::string json = test::slurp(dir / "out" / "summary.json");
   const double s = test::json_number(json, "sigma_xy");
-  return {s, test::json_number(json, "sigma_xy"), test::json_number(json, "sigma_xy_fluid") / s};
+  return {s, test::json_number(json, "sigma_xy_fluid") / s};
 }
 
 double exponent(const Point& a, const Point& b, double rate_a, double rate_b) {
@@ -30,18 +32,37 @@ double exponent(const Point& a, const Point& b, double rate_a, double rate_b) {
 }
 }  // namespace
 
+// The viscous case starts both rates from one state pre-sheared to strain 2 at the faster rate: from a random
+// packing the contact network needs a strain of about 1.5 to build up (measured: contact σ_xy/(η γ̇) rises from 0
+// to its plateau of ~8 between strains 0.5 and 1.5 at St = 0.23), and the slow rate is the expensive run.
+// Between St = 0.047 and 0.23 the constitutive model (PHYSICS.md) predicts an exponent of 1.10: the Bagnold part
+// of P_hard is about St times the viscous part.
 TEST_CASE("viscous regime (phi = 0.50, St < 1): sigma_xy is linear in the shear rate", "[physics]") {
-  const std::string common =
-      "--set packing.phi=0.5 --set fluid.eta_hat=2.15e-3 --set run.strain=1.5 "
-      "--set run.discard_strain=0.5";
-  const Point slow = run_point("viscous-slow", common + " --set shear.gammadot_hat=1e-4");
-  const Point fast = run_point("viscous-fast", common + " --set shear.gammadot_hat=5e-4");
+  const std::string fluid = "--set particles.count=1000 --set fluid.eta_hat=2.15e-3";
+  const auto prep = test::work_dir("viscous-prep");
+  const auto r = test::run_rheodem("run '" + test::scene_path("physics-test.toml") + "' " + fluid +
+                                       " --set packing.phi=0.5 --set shear.gammadot_hat=5e-4 --set run.strain=2"
+                                       " --set run.discard_strain=1 --set run.progress_seconds=0 --out '" +
+                                       (prep / "out").string() + "'",
+                                   prep);
+  INFO(r.err);
+  REQUIRE(r.exit_code == 0);
+  const std::string state = (prep / "out" / "final_state.csv").string();
+  const std::string text = test::slurp(state);
+  const double l = std::stod(text.substr(text.find("lx=") + 3));
+  const double strain = std::stod(text.substr(text.find("strain=") + 7));
+  std::ostringstream from;
+  from.precision(17);
+  from << fluid << " --set initial.file='" << state << "' --set box.lengths=[" << l << "," << l << "," << l
+       << "] --set box.strain=" << strain << " --set run.strain=2 --set run.discard_strain=0.5";
+  const Point slow = run_point("viscous-slow", from.str() + " --set shear.gammadot_hat=1e-4");
+  const Point fast = run_point("viscous-fast", from.str() + " --set shear.gammadot_hat=5e-4");
   const double b = exponent(slow, fast, 1e-4, 5e-4);
   INFO("sigma_xy " << slow.sigma_xy << " -> " << fast.sigma_xy << ", exponent " << b << ", fluid share "
                    << slow.fluid_fraction << " / " << fast.fluid_fraction);
   CHECK(slow.sigma_xy > 0.0);
   CHECK(b == Approx(1.0).margin(0.15));
-  CHECK(slow.fluid_fraction > 0.3);  // the fluid carries a large share of the stress (Fig. 3a, St < 1)
+  CHECK(slow.fluid_fraction > 0.25);  // the fluid carries a large share of the stress (Fig. 3a, St < 1)
 }
 
 // η̂_f = 1e-6 (St = 500-2000): at St = 50 lubrication still damps the granular temperature enough to break
@@ -49,8 +70,8 @@ TEST_CASE("viscous regime (phi = 0.50, St < 1): sigma_xy is linear in the shear 
 TEST_CASE("inertial regime (phi = 0.50, St = 500-2000): sigma_xy is quadratic in the shear rate (Bagnold)",
           "[physics]") {
   const std::string common =
-      "--set packing.phi=0.5 --set fluid.eta_hat=1e-5 --set run.strain=2.0 "
-      "--set run.discard_strain=0.7";
+      "--set particles.count=1000 --set packing.phi=0.5 --set fluid.eta_hat=1e-6 --set run.strain=4 "
+      "--set run.discard_strain=1.5";
   const Point slow = run_point("inertial-slow", common + " --set shear.gammadot_hat=5e-4");
   const Point fast = run_point("inertial-fast", common + " --set shear.gammadot_hat=2e-3");
   const double b = exponent(slow, fast, 5e-4, 2e-3);

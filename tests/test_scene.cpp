@@ -30,7 +30,7 @@ TEST_CASE("a valid scene is parsed into its parameters", "[scene]") {
   CHECK(p.dt > 0.0);
 }
 
-TEST_CASE("--set overrides any key, in TOML syntax or as a bare string", "[scene]") {
+TEST_CASE("command-line overrides replace any key, in TOML syntax or as a bare string", "[scene]") {
   const io::Scene s = parse(kBase, {"packing.phi=0.6", "particles.count=500", "fluid.tangential=false",
                                     "box.lengths=[10, 12, 14]", "run.dt=0.01"});
   CHECK(s.phi == 0.6);

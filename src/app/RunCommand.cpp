@@ -70,6 +70,18 @@ std::string format_duration(double seconds) {
   return out.str();
 }
 
+/// Writes particles in the orthogonal cell [0, L) of `box` (shifting velocities by any Lees–Edwards offset crossed),
+/// with a first line giving the box and strain needed to continue from them as initial.file.
+void write_state(const std::string& path, std::vector<core::ParticleState> state, const core::Box& box,
+                 const std::string& what) {
+  for (auto& p : state) box.wrap_orthogonal(p.position, p.velocity);
+  std::ostringstream line;
+  line.precision(17);
+  line << "box lx=" << box.lengths().x << " ly=" << box.lengths().y << " lz=" << box.lengths().z
+       << " strain=" << box.strain() << " (set box.lengths and box.strain to continue from this state)";
+  io::write_particle_csv(path, std::move(state), {line.str(), what});
+}
+
 std::string kernel_name(const core::SimulationParams& p) {
   std::string s = p.fluid.enabled()
                       ? (p.fluid.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
@@ -92,6 +104,11 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   }
   const core::SimulationParams params = scene.simulation_params(d_min);
   const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
+  if (std::abs(scene.box_strain * init.lengths.y) > 0.5 * init.lengths.x) {
+    throw io::SceneError(scene.source + ": box.strain = " + std::to_string(scene.box_strain) +
+                         " gives a tilt beyond Lx/2 for this box; |box.strain| must be <= Lx / (2 Ly) = " +
+                         std::to_string(0.5 * init.lengths.x / init.lengths.y));
+  }
   const core::Box box(init.lengths, params.shear_rate, scene.box_strain);
   const double phi = solid_volume / box.volume();
   if (!(phi < 0.74)) {
@@ -103,9 +120,13 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
               << " (" << limits.limited_by << " limit); beyond that the stresses were measured to go wrong or the "
               << "run unstable (bench/bench_accuracy.py)\n";
   }
-  const std::int64_t n_steps =
-      scene.steps ? *scene.steps
-                  : static_cast<std::int64_t>(std::ceil(*scene.strain / (params.shear_rate * params.dt) - 1e-9));
+  const double wanted_steps = scene.steps ? static_cast<double>(*scene.steps)
+                                          : std::ceil(*scene.strain / (params.shear_rate * params.dt) - 1e-9);
+  if (!(wanted_steps <= 1e13)) {
+    throw io::SceneError(scene.source + ": run.strain / (shear.gammadot_hat * dt) = " + std::to_string(wanted_steps) +
+                         " steps; at most 1e13 are allowed: raise the shear rate or lower the strain");
+  }
+  const auto n_steps = static_cast<std::int64_t>(wanted_steps);
 
   const std::string out_dir =
       options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
@@ -120,9 +141,12 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   }
   core::Simulation& sim = *constructed;
 
-  // Input is valid: only now is anything written.
+  // Input is valid: only now is anything written. Outputs of an earlier run in the same directory go first, so
+  // that the directory never mixes two runs.
   std::filesystem::create_directories(out_dir);
   auto path = [&](const char* name) { return (std::filesystem::path(out_dir) / name).string(); };
+  for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv"})
+    std::filesystem::remove(path(name));
   if (root) {
     std::cout << "rheodem: N = " << init.particles.size() << ", phi = " << phi
               << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
@@ -152,10 +176,10 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
         }
       }
     }
-  } catch (const core::InstabilityError&) {
-    io::write_particle_csv(
-        path("last_good_state.csv"), sim.last_good_state(),
-        {"last state that passed the stability checks, step " + std::to_string(sim.last_good_step())});
+  } catch (const std::exception&) {
+    // Whatever stopped the run (a blow-up, a failed allocation), keep what is known to be good.
+    write_state(path("last_good_state.csv"), sim.last_good_state(), sim.last_good_box(),
+                "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
     io::write_stress_csv(path("stress.csv"), sim.samples());
     throw;
   }
@@ -185,14 +209,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     report.steady_error = e.what();
   }
 
-  // Final state in the orthogonal cell [0, L), with the Lees–Edwards velocity shift of any y face crossed.
-  std::vector<core::ParticleState> final_state = sim.owned_state();
-  for (auto& p : final_state) sim.box().wrap_orthogonal(p.position, p.velocity);
-  std::ostringstream box_line;
-  box_line.precision(17);
-  box_line << "box lx=" << sim.box().lengths().x << " ly=" << sim.box().lengths().y << " lz=" << sim.box().lengths().z
-           << " strain=" << sim.box().strain() << " (set box.lengths and box.strain to continue from this state)";
-  io::write_particle_csv(path("final_state.csv"), final_state, {box_line.str()});
+  write_state(path("final_state.csv"), sim.owned_state(), sim.box(),
+              "final state, step " + std::to_string(sim.step_count()));
   io::write_stress_csv(path("stress.csv"), sim.samples());
   sim.timers().output += std::chrono::duration<double>(Clock::now() - output_start).count();
   report.timers = sim.timers();

@@ -1,5 +1,6 @@
 #include "core/Box.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -41,19 +42,19 @@ Int3 Box::wrap(Vec3& x, Vec3& v) const {
 }
 
 Int3 Box::wrap_orthogonal(Vec3& x, Vec3& v) const {
-  // y first: crossing a y face shifts x by the tilt (and v by γ̇ Ly).
+  // y first: crossing a y face shifts x by the tilt (and v by γ̇ Ly). The image count comes from the guarded floor,
+  // and the shifts are applied exactly; only a coordinate left at L (or −0) by round-off is nudged by one ulp.
   Int3 n;
-  n.y = static_cast<std::int32_t>(std::floor(x.y / lengths_.y));
+  double sy = x.y / lengths_.y;
+  n.y = image_of(sy);
   x -= image_shift({0, n.y, 0});
   v -= image_velocity_shift({0, n.y, 0});
-  n.x = static_cast<std::int32_t>(std::floor(x.x / lengths_.x));
-  n.z = static_cast<std::int32_t>(std::floor(x.z / lengths_.z));
+  double sx = x.x / lengths_.x, sz = x.z / lengths_.z;
+  n.x = image_of(sx);
+  n.z = image_of(sz);
   x.x -= n.x * lengths_.x;
   x.z -= n.z * lengths_.z;
-  // Round-off can leave a coordinate at exactly L; fold it to 0.
-  if (x.x >= lengths_.x) x.x = 0.0;
-  if (x.y >= lengths_.y) x.y = 0.0;
-  if (x.z >= lengths_.z) x.z = 0.0;
+  for (int a = 0; a < 3; ++a) x[a] = std::clamp(x[a], 0.0, std::nextafter(lengths_[a], 0.0));
   return n;
 }
 

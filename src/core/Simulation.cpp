@@ -39,8 +39,28 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
   }
   r_max_ = exchange_.max_all(r_max);
   gap_factor_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  // The x faces come closest at |tilt| = Lx/2 (just after a flip): the box must hold the cut-off at any tilt.
+  const Vec3& L = box_.lengths();
+  const double tilt_max = params_.shear_rate != 0.0 ? 0.5 * L.x : std::abs(box_.tilt());
+  const double spacing = std::min({L.x / std::sqrt(1.0 + (tilt_max / L.y) * (tilt_max / L.y)), L.y, L.z});
+  if (!(2.0 * list_cutoff() < spacing)) {
+    std::ostringstream msg;
+    msg << "box too small: the smallest face spacing " << spacing << " (at the largest tilt) must exceed twice the "
+        << "neighbour-list cut-off " << list_cutoff() << "; make the box larger or run.skin smaller";
+    throw std::invalid_argument(msg.str());
+  }
   rebuild();
-  compute_forces(false);
+  // The initial evaluation must not advance the tangential history: the first step's forces do that.
+  SimulationParams no_history = params_;
+  no_history.dt = 0.0;
+  compute_forces(false, no_history);
+  snapshot_good_state();
+}
+
+void Simulation::snapshot_good_state() {
+  last_good_ = owned_state();
+  last_good_box_ = box_;
+  last_good_step_ = step_;
 }
 
 double Simulation::list_cutoff() const {
@@ -80,19 +100,16 @@ void Simulation::rebuild() {
   for (std::size_t i = 0; i < store_.n_owned(); ++i) reference_fractional_[i] = box_.to_fractional(store_.x[i]);
   reference_strain_ = box_.total_strain();
   ++rebuilds_;
-
-  last_good_ = owned_state();
-  last_good_step_ = step_;
 }
 
-void Simulation::compute_forces(bool tally) {
+void Simulation::compute_forces(bool tally, const SimulationParams& params) {
   {
     ScopedTimer timer(timers_.force);
     std::fill(store_.force.begin(), store_.force.end(), Vec3{});
     std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
     PairForceStats stats;
     if (tally) tally_ = PairTally{};
-    compute_pair_forces(kernel_variant(params_, tally), store_, list_, history_, params_, tally ? &tally_ : nullptr,
+    compute_pair_forces(kernel_variant(params, tally), store_, list_, history_, params, tally ? &tally_ : nullptr,
                         stats);
     check_stability(stats);
   }
@@ -151,14 +168,20 @@ void Simulation::step() {
   }
   const double affine = std::abs(box_.total_strain() - reference_strain_) * list_cutoff();
   const double criterion = exchange_.max_all(2.0 * max_disp + affine);
-  if (flipped || criterion > params_.skin) {
+  const bool rebuilding = flipped || criterion > params_.skin;
+  if (flipped) {
+    // Keep unwrapped positions x + H·image: the flip changed a2 by ∓a1, so each y crossing now counts ±1 in x.
+    const std::int32_t sign = params_.shear_rate > 0.0 ? 1 : -1;
+    for (std::size_t i = 0; i < n; ++i) store_.image[i].x += sign * store_.image[i].y;
+  }
+  if (rebuilding) {
     rebuild();
   } else {
     ScopedTimer timer(timers_.comm);
     exchange_.forward(store_, box_);
   }
 
-  compute_forces(sampling);
+  compute_forces(sampling, params_);
 
   {
     ScopedTimer timer(timers_.integrate);
@@ -168,6 +191,7 @@ void Simulation::step() {
     }
   }
   if (sampling) sample();
+  if (rebuilding) snapshot_good_state();  // a consistent state (x, v, ω at the same time) that passed the checks
 }
 
 void Simulation::sample() {

@@ -77,15 +77,18 @@ class Simulation {
 
   /// Owned particles' current state.
   std::vector<ParticleState> owned_state() const;
-  /// Owned state at the last neighbour-list rebuild that passed the stability checks.
+  /// Owned state at the end of the last step that rebuilt the neighbour list (or the initial state), after it
+  /// passed the stability checks, and the box at that step.
   const std::vector<ParticleState>& last_good_state() const { return last_good_; }
+  const Box& last_good_box() const { return last_good_box_; }
   std::int64_t last_good_step() const { return last_good_step_; }
   /// Total momentum of the owned particles (reduce over ranks for the global value).
   Vec3 owned_momentum() const;
 
  private:
   void rebuild();
-  void compute_forces(bool tally);
+  void compute_forces(bool tally, const SimulationParams& params);
+  void snapshot_good_state();
   void sample();
   void check_stability(const PairForceStats& stats) const;
   double list_cutoff() const;
@@ -107,6 +110,7 @@ class Simulation {
   PairTally tally_;
   std::vector<StressSample> samples_;
   std::vector<ParticleState> last_good_;
+  Box last_good_box_;
   std::int64_t last_good_step_ = 0;
   PhaseTimers timers_;
 };

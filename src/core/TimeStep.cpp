@@ -1,5 +1,6 @@
 #include "core/TimeStep.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numbers>
@@ -12,7 +13,10 @@ TimeStepLimits automatic_time_step(const ContactParams& contact, const Lubricati
                                    double shear_rate) {
   TimeStepLimits limits;
   const double m_min = sphere_mass(d_min);
-  limits.contact = kContactStepFraction * std::sqrt(m_min / contact.kn);
+  // With friction the tangential-rotational mode of a contact has ω² = 7 k_t/m against 2 k_n/m for the normal one
+  // (equal spheres): the stiffer of the two sets the step.
+  const double k_eff = contact.friction() ? std::max(contact.kn, 3.5 * contact.kt) : contact.kn;
+  limits.contact = kContactStepFraction * std::sqrt(m_min / k_eff);
   limits.lubrication = std::numeric_limits<double>::infinity();
   if (fluid.enabled()) {
     const double m_red = 0.5 * m_min;

@@ -86,7 +86,7 @@ const std::vector<KeySpec>& key_table() {
        }},
       {"box.strain", Kind::Float, "0", "initial box strain xy/Ly, |strain Ly| <= Lx/2",
        [](Scene& s, const Value& v) {
-         if (!(std::abs(v.f) <= 0.5)) out_of_range("must lie in [-0.5, 0.5]");
+         if (!(std::abs(v.f) <= 50.0)) out_of_range("must satisfy |box.strain * Ly| <= Lx / 2");
          s.box_strain = v.f;
        }},
       {"contact.mu_p", Kind::Float, "1", "Coulomb friction coefficient mu_p >= 0 (0: frictionless)",
