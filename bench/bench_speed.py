@@ -134,6 +134,7 @@ def main():
             ("dry frictional (no fluid)", ["fluid.eta_hat=0"]),
             ("dry frictionless", ["fluid.eta_hat=0", "contact.mu_p=0"]),
             ("full, stress tally every step", ["run.sample_every=1"]),
+            ("full, deterministic summation", ["parallel.deterministic=true"]),
         ]
         print("\n# pair-kernel variants, N = 2000, phi = 0.50 (best of %d)" % args.repeat)
         print("| variant | force ms/step | total p-steps/s | force time vs full |")

@@ -218,3 +218,47 @@ TEST_CASE("unwrapped positions stay continuous through wraps and box flips", "[e
   }
   CHECK(worst < 0.1);  // no jump by a box length or a tilt
 }
+
+TEST_CASE("deterministic summation: trajectories do not depend on the particles' memory order",
+          "[engine][deterministic]") {
+  Vec3 lengths;
+  const auto ps = random_state(300, 0.58, 12, &lengths, 0.0);
+  core::SimulationParams p;
+  p.fluid.eta = 0.002;
+  p.shear_rate = 0.01;
+  p.dt = 0.02;
+  p.deterministic = true;
+  const core::Box box(lengths, p.shear_rate, 0.0);
+  std::vector<core::ParticleState> start;
+  for (const auto& q : ps) {
+    core::ParticleState r = q;
+    r.velocity = box.streaming_velocity(q.position.y);
+    start.push_back(r);
+  }
+  auto run = [&](std::vector<core::ParticleState> input, std::size_t sort_every, bool deterministic) {
+    core::SimulationParams q = p;
+    q.sort_every = sort_every;
+    q.deterministic = deterministic;
+    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    core::Simulation sim(q, box, input, exchange);
+    for (int k = 0; k < 600; ++k) sim.step();
+    REQUIRE(sim.rebuild_count() > 3);
+    auto out = sim.owned_state();
+    std::sort(out.begin(), out.end(), [](auto& a, auto& b) { return a.id < b.id; });
+    return out;
+  };
+  std::vector<core::ParticleState> reversed(start.rbegin(), start.rend());
+  const auto a = run(start, 20, true);
+  const auto b = run(reversed, 3, true);
+  const auto c = run(start, 20, false);
+  std::size_t identical = 0;
+  double worst_plain = 0.0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    identical +=
+        (a[i].position.x == b[i].position.x && a[i].position.y == b[i].position.y &&
+         a[i].position.z == b[i].position.z && a[i].velocity.x == b[i].velocity.x && a[i].omega.z == b[i].omega.z);
+    worst_plain = std::max(worst_plain, core::norm(a[i].position - c[i].position));
+  }
+  CHECK(identical == a.size());  // bit for bit
+  CHECK(worst_plain < 1e-8);     // and the same physics as the accumulating kernel (round-off apart)
+}

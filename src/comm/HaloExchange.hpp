@@ -36,6 +36,7 @@ class HaloExchange final : public core::Exchange {
   std::int64_t sum_all(std::int64_t value) override;
 
   std::size_t ghost_count() const override { return ghost_source_.size(); }
+  std::int64_t ghost_source(std::size_t k) const override { return ghost_source_[k]; }
 
  private:
   MPI_Comm comm_;

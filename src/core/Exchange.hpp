@@ -41,6 +41,10 @@ class Exchange {
 
   /// Ghosts made by the last build_halo, for diagnostics.
   virtual std::size_t ghost_count() const = 0;
+
+  /// Local index of the owned particle that ghost `k` (store index n_owned + k) images, or −1 when its source lives
+  /// on another rank.
+  virtual std::int64_t ghost_source(std::size_t k) const = 0;
 };
 
 }  // namespace rheodem::core

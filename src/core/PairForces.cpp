@@ -1,7 +1,8 @@
-// Explicit instantiation unit of the pair kernel: the 16 variants are compiled here once.
+// Explicit instantiation unit of the pair kernel: the 32 variants are compiled here once.
 #include "core/PairForces.hpp"
 
 #include <array>
+#include <stdexcept>
 
 #include "core/PairLaws.hpp"
 
@@ -9,9 +10,9 @@ namespace rheodem::core {
 
 namespace {
 
-template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally>
+template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally, bool Deterministic>
 void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec3>& history,
-                 const SimulationParams& params, PairTally* tally, PairForceStats& stats) {
+                 const SimulationParams& params, PairTally* tally, PairForceStats& stats, PairResults* results) {
   const std::size_t n_owned = store.n_owned();
   const Vec3* __restrict x = store.x.data();
   const Vec3* __restrict v = store.v.data();
@@ -21,6 +22,8 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
   Vec3* __restrict t = store.torque.data();
   const std::uint32_t* __restrict nbr = list.neighbors().data();
   Vec3* __restrict ut = history.data();
+  Vec3* __restrict pair_force = Deterministic ? results->force.data() : nullptr;
+  Vec3* __restrict pair_arm = Deterministic ? results->arm.data() : nullptr;
   const ContactParams contact = params.contact;
   const LubricationParams fluid = params.fluid;
   const double dt = params.dt;
@@ -44,6 +47,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
       const double sum_r = ri + rj;
       if (dist2 >= reach * reach * sum_r * sum_r) {
         if constexpr (Friction) ut[k] = Vec3{};
+        if constexpr (Deterministic) pair_force[k] = pair_arm[k] = Vec3{};
         continue;
       }
       const double dist = std::sqrt(dist2);
@@ -51,6 +55,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
       const double d_ij = 2.0 * ri * rj / sum_r;
       if (Lubrication ? h >= fluid.h_outer * d_ij : h >= 0.0) {
         if constexpr (Friction) ut[k] = Vec3{};
+        if constexpr (Deterministic) pair_force[k] = pair_arm[k] = Vec3{};
         continue;
       }
       const PairGeometry g{(1.0 / dist) * r_ij, h, ri, rj, d_ij};
@@ -81,20 +86,27 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
         if constexpr (TangentialLubrication) ft_total += l.tangential;
       }
       const Vec3 f_pair = f_contact + f_fluid;
-      fi += f_pair;
-      f[j] -= f_pair;
-      if constexpr (Friction || TangentialLubrication) {
-        const Vec3 arm = cross(-g.n, ft_total);  // τ = r (−n) × F^t on both particles
-        ti += ri * arm;
-        t[j] += rj * arm;
+      const Vec3 arm = (Friction || TangentialLubrication) ? cross(-g.n, ft_total) : Vec3{};  // τ = r (−n) × F^t
+      if constexpr (Deterministic) {
+        pair_force[k] = f_pair;
+        pair_arm[k] = arm;
+      } else {
+        fi += f_pair;
+        f[j] -= f_pair;
+        if constexpr (Friction || TangentialLubrication) {
+          ti += ri * arm;
+          t[j] += rj * arm;
+        }
       }
       if constexpr (Tally) {
         local.contact.add_outer(r_ij, f_contact);
         if constexpr (Lubrication) local.fluid.add_outer(r_ij, f_fluid);
       }
     }
-    f[i] += fi;
-    t[i] += ti;
+    if constexpr (!Deterministic) {
+      f[i] += fi;
+      t[i] += ti;
+    }
   }
   stats = {max_overlap, worst_i, worst_j};
   if constexpr (Tally) {
@@ -106,11 +118,11 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
 }
 
 using KernelFn = void (*)(ParticleStore&, const NeighborList&, std::vector<Vec3>&, const SimulationParams&, PairTally*,
-                          PairForceStats&);
+                          PairForceStats&, PairResults*);
 
 template <std::size_t Index>
 constexpr KernelFn kernel_at() {
-  return &pair_kernel<(Index & 8) != 0, (Index & 4) != 0, (Index & 2) != 0, (Index & 1) != 0>;
+  return &pair_kernel<(Index & 8) != 0, (Index & 4) != 0, (Index & 2) != 0, (Index & 1) != 0, (Index & 16) != 0>;
 }
 
 template <std::size_t... I>
@@ -118,19 +130,24 @@ constexpr std::array<KernelFn, sizeof...(I)> make_table(std::index_sequence<I...
   return {kernel_at<I>()...};
 }
 
-constexpr auto kKernels = make_table(std::make_index_sequence<16>{});
+constexpr auto kKernels = make_table(std::make_index_sequence<32>{});
 
 }  // namespace
 
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats) {
+                         PairForceStats& stats, PairResults* results) {
   // Tangential lubrication only exists with lubrication; the table index collapses the impossible combination.
-  const std::size_t index = (variant.lubrication ? 8u : 0u) |
-                            (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
-                            (variant.friction ? 2u : 0u) | (variant.tally ? 1u : 0u);
+  const std::size_t index =
+      (variant.lubrication ? 8u : 0u) | (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
+      (variant.friction ? 2u : 0u) | (variant.tally ? 1u : 0u) | (variant.deterministic ? 16u : 0u);
   history.resize(list.size());
-  kKernels[index](store, list, history, params, tally, stats);
+  if (variant.deterministic) {
+    if (!results) throw std::invalid_argument("the deterministic pair kernel needs a PairResults buffer");
+    results->force.resize(list.size());
+    results->arm.resize(list.size());
+  }
+  kKernels[index](store, list, history, params, tally, stats, results);
 }
 
 }  // namespace rheodem::core

@@ -39,17 +39,26 @@ struct KernelVariant {
   bool tangential_lubrication = false;
   bool friction = false;
   bool tally = false;
+  bool deterministic = false;  ///< write per-pair results instead of accumulating forces
 };
 
 inline KernelVariant kernel_variant(const SimulationParams& p, bool tally) {
-  return {p.fluid.enabled(), p.fluid.tangential_enabled(), p.contact.friction(), tally};
+  return {p.fluid.enabled(), p.fluid.tangential_enabled(), p.contact.friction(), tally, p.deterministic};
 }
 
-/// Adds pair forces and torques into store.force / store.torque (which the caller zeroes).
+/// Per-list-entry results of the deterministic variant: the force on the row particle i, and the torque arm
+/// (−n) × F^t, so that τ_i = r_i arm and τ_j = r_j arm. Summed per particle in partner-id order afterwards.
+struct PairResults {
+  std::vector<Vec3> force;
+  std::vector<Vec3> arm;
+};
+
+/// Adds pair forces and torques into store.force / store.torque (which the caller zeroes), or, with
+/// variant.deterministic, writes them per list entry into `results` and leaves the store alone.
 /// `history` holds u^t per list entry; entries of pairs not in contact are set to zero (the history is erased when
-/// the contact opens). `tally` may be null when variant.tally is false.
+/// the contact opens). `tally` may be null when variant.tally is false, `results` when not deterministic.
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats);
+                         PairForceStats& stats, PairResults* results = nullptr);
 
 }  // namespace rheodem::core

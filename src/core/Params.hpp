@@ -33,7 +33,10 @@ struct SimulationParams {
   double skin = 0.1;              ///< Verlet-list skin, in d_s
   std::size_t sample_every = 50;  ///< steps between stress samples (pair tally only on these steps)
   std::size_t sort_every = 20;    ///< neighbour-list rebuilds between spatial re-sorts of the owned particles
-  double max_overlap = 1.0;       ///< largest δ / d_ij accepted before the run is declared unstable
+  /// Sum each particle's pair forces in partner-id order, so trajectories do not depend on memory order or on the
+  /// decomposition (costs a per-pair buffer and a gather pass; see Simulation::gather_pair_results).
+  bool deterministic = false;
+  double max_overlap = 1.0;  ///< largest δ / d_ij accepted before the run is declared unstable
 };
 
 }  // namespace rheodem::core

@@ -96,10 +96,81 @@ void Simulation::rebuild() {
     }
   }
 
+  if (params_.deterministic) build_gather_plan();
+
   reference_fractional_.resize(store_.n_owned());
   for (std::size_t i = 0; i < store_.n_owned(); ++i) reference_fractional_[i] = box_.to_fractional(store_.x[i]);
   reference_strain_ = box_.total_strain();
   ++rebuilds_;
+}
+
+namespace {
+constexpr std::uint32_t kPartnerBit = 0x80000000u;
+}
+
+void Simulation::build_gather_plan() {
+  // Every list entry k = (i, j) acts on i with +F_k and on j (or j's source, for a ghost) with −F_k. Ordering
+  // each particle's entries by the partner's id makes its force sum independent of memory order and rank count.
+  const std::size_t n = store_.n_owned();
+  if (list_.size() >= kPartnerBit) throw std::length_error("neighbour list too long for the gather plan");
+  std::vector<std::uint32_t> target(list_.size());  // owned particle receiving the −F_k share
+  std::vector<std::uint32_t> count(n + 1, 0);
+  for (std::size_t i = 0; i < list_.rows(); ++i) {
+    for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+      const std::uint32_t j = list_.neighbor(k);
+      std::int64_t owner = j;
+      if (j >= n) owner = exchange_.ghost_source(j - n);
+      if (owner < 0) {
+        throw std::logic_error("deterministic summation across ranks needs the remote pair-result exchange");
+      }
+      target[k] = static_cast<std::uint32_t>(owner);
+      ++count[i + 1];
+      ++count[target[k] + 1];
+    }
+  }
+  gather_offsets_.assign(n + 1, 0);
+  for (std::size_t p = 0; p < n; ++p) gather_offsets_[p + 1] = gather_offsets_[p] + count[p + 1];
+  gather_entries_.resize(gather_offsets_[n]);
+  std::vector<std::int64_t> partner(gather_offsets_[n]);
+  std::vector<std::uint32_t> fill(gather_offsets_.begin(), gather_offsets_.end() - 1);
+  for (std::size_t i = 0; i < list_.rows(); ++i) {
+    for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+      const std::uint32_t j = list_.neighbor(k);
+      partner[fill[i]] = store_.id[j];
+      gather_entries_[fill[i]++] = k;
+      partner[fill[target[k]]] = store_.id[i];
+      gather_entries_[fill[target[k]]++] = k | kPartnerBit;
+    }
+  }
+  std::vector<std::uint32_t> order;
+  for (std::size_t p = 0; p < n; ++p) {
+    const std::uint32_t b = gather_offsets_[p], e = gather_offsets_[p + 1];
+    order.resize(e - b);
+    for (std::uint32_t q = b; q < e; ++q) order[q - b] = q;
+    std::sort(order.begin(), order.end(), [&](std::uint32_t x, std::uint32_t y) { return partner[x] < partner[y]; });
+    std::vector<std::uint32_t> sorted(order.size());
+    for (std::size_t q = 0; q < order.size(); ++q) sorted[q] = gather_entries_[order[q]];
+    std::copy(sorted.begin(), sorted.end(), gather_entries_.begin() + b);
+  }
+}
+
+void Simulation::gather_pair_results() {
+  const Vec3* __restrict force = pair_results_.force.data();
+  const Vec3* __restrict arm = pair_results_.arm.data();
+  for (std::size_t p = 0; p < store_.n_owned(); ++p) {
+    Vec3 f{}, a{};
+    for (std::uint32_t q = gather_offsets_[p]; q < gather_offsets_[p + 1]; ++q) {
+      const std::uint32_t e = gather_entries_[q];
+      const std::uint32_t k = e & ~kPartnerBit;
+      if (e & kPartnerBit)
+        f -= force[k];
+      else
+        f += force[k];
+      a += arm[k];
+    }
+    store_.force[p] = f;
+    store_.torque[p] = store_.radius[p] * a;
+  }
 }
 
 void Simulation::compute_forces(bool tally, const SimulationParams& params) {
@@ -110,8 +181,12 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params) {
     PairForceStats stats;
     if (tally) tally_ = PairTally{};
     compute_pair_forces(kernel_variant(params, tally), store_, list_, history_, params, tally ? &tally_ : nullptr,
-                        stats);
+                        stats, &pair_results_);
     check_stability(stats);
+    if (params.deterministic) {
+      gather_pair_results();  // every share is local: nothing to return to other ranks
+      return;
+    }
   }
   ScopedTimer timer(timers_.comm);
   exchange_.reverse(store_);

@@ -88,6 +88,8 @@ class Simulation {
  private:
   void rebuild();
   void compute_forces(bool tally, const SimulationParams& params);
+  void build_gather_plan();
+  void gather_pair_results();
   void snapshot_good_state();
   void sample();
   void check_stability(const PairForceStats& stats) const;
@@ -101,6 +103,11 @@ class Simulation {
   std::vector<Vec3> history_;                             // hot form, aligned with list_
   std::unordered_map<std::uint64_t, Vec3> history_cold_;  // keyed by (smaller id, larger id)
   std::vector<Vec3> reference_fractional_;                // owned s at the last build
+  // Deterministic summation (params.deterministic): per-entry pair results and, per owned particle, the entries
+  // that act on it in partner-id order (top bit set: the particle is the entry's partner j, so the force flips).
+  PairResults pair_results_;
+  std::vector<std::uint32_t> gather_offsets_;
+  std::vector<std::uint32_t> gather_entries_;
   double reference_strain_ = 0.0;
   double r_max_ = 0.5;
   double gap_factor_ = 0.0;

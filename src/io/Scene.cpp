@@ -164,6 +164,9 @@ const std::vector<KeySpec>& key_table() {
          if (!(v.f > 0.0 && v.f <= 2.0)) out_of_range("must lie in (0, 2]");
          s.max_overlap = v.f;
        }},
+      {"parallel.deterministic", Kind::Boolean, "false",
+       "sum pair forces in partner-id order: trajectories independent of memory order and rank count",
+       [](Scene& s, const Value& v) { s.deterministic = v.b; }},
       {"run.progress_seconds", Kind::Float, "5", "seconds between progress lines (0: none), >= 0",
        [](Scene& s, const Value& v) {
          if (!(v.f >= 0.0)) out_of_range("must be >= 0");
@@ -294,6 +297,7 @@ core::SimulationParams Scene::simulation_params(double d_min) const {
   p.skin = skin;
   p.sample_every = static_cast<std::size_t>(sample_every);
   p.max_overlap = max_overlap;
+  p.deterministic = deterministic;
   return p;
 }
 

@@ -56,6 +56,8 @@ struct Scene {
   std::int64_t sample_every = 50;
   double max_overlap = 1.0;
   double progress_seconds = 5.0;
+  // [parallel]
+  bool deterministic = false;
 
   /// The engine parameters, with dt filled in (automatic when not given) from the smallest diameter d_min.
   core::SimulationParams simulation_params(double d_min) const;
