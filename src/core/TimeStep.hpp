@@ -5,9 +5,9 @@
 //   shear:        dt_s = f_s / γ̇                                      (strain per step)
 //
 // The fractions come from bench/bench_accuracy.py (1000 spheres, table in bench/README.md):
-//   - f_c = 0.1: dense (φ = 0.62) and collisional (φ = 0.5, St ≈ 2000) flows keep σ_xy and P within their
-//     statistical errors up to 6x this step and go unstable between 8x and 12x (with 0.05 as the base, 12x was
-//     biased and 16x unstable), close to the velocity-Verlet bound ω dt < 2 for a sphere held by several contacts.
+//   - f_c = 0.1: a dense flow (φ = 0.62, contact-dominated) keeps σ_xy and P within their statistical errors up
+//     to 4x this step and goes unstable at 8x (dt ≈ 0.58 t0, near the velocity-Verlet bound ω dt < 2 for a sphere
+//     held by several contacts); a collisional flow (φ = 0.5, St ≈ 2000) is still stable at 8x, with P off by 3σ.
 //   - f_l = 0.2: in the viscous regime (φ = 0.5, η̂ = 2.15e-3) 2x this step reproduces σ_xy to 1e-3; 4x gives a
 //     wrong, negative pressure without blowing up (over-corrected damping), 8x blows up.
 //   - f_s = 0.01: in the soft, intermediate regime (φ = 0.5, η̂ = 5e-5, γ̂̇ = 0.2) the contact step 0.072 biases P
