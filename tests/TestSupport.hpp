@@ -44,7 +44,8 @@ struct BuiltStore {
   }
   void rebuild(const core::Box& box, double gap_factor, double skin) {
     store.clear_ghosts();
-    exchange.migrate(store, box);
+    core::ContactHistoryMap none;
+    exchange.migrate(store, box, none);
     double r_max = 0.0;
     for (std::size_t i = 0; i < store.n_owned(); ++i) r_max = std::max(r_max, store.radius[i]);
     exchange.build_halo(store, box, core::NeighborList::max_cutoff(r_max, gap_factor, skin));

@@ -131,11 +131,20 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   const std::string out_dir =
       options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
 
+  if (params.deterministic && mpi.size() > 1) {
+    throw io::SceneError(scene.source + ": parallel.deterministic runs on one rank only in this version");
+  }
   comm::HaloExchange exchange(mpi.comm());
-  // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces.
+  // Every rank made the same initial state; each keeps the particles in its region.
+  std::vector<core::ParticleState> mine;
+  for (const auto& p : init.particles)
+    if (exchange.owns(p.position, box)) mine.push_back(p);
+  const std::size_t n_total = init.particles.size();
+  // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
+  // ranks fail it together.
   std::optional<core::Simulation> constructed;
   try {
-    constructed.emplace(params, box, init.particles, exchange);
+    constructed.emplace(params, box, mine, exchange);
   } catch (const std::exception& e) {
     throw io::SceneError(std::string("the initial state cannot be run: ") + e.what());
   }
@@ -143,12 +152,14 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
 
   // Input is valid: only now is anything written. Outputs of an earlier run in the same directory go first, so
   // that the directory never mixes two runs.
-  std::filesystem::create_directories(out_dir);
   auto path = [&](const char* name) { return (std::filesystem::path(out_dir) / name).string(); };
-  for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv"})
-    std::filesystem::remove(path(name));
   if (root) {
-    std::cout << "rheodem: N = " << init.particles.size() << ", phi = " << phi
+    std::filesystem::create_directories(out_dir);
+    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv"})
+      std::filesystem::remove(path(name));
+  }
+  if (root) {
+    std::cout << "rheodem: N = " << n_total << " on " << mpi.size() << " rank(s), phi = " << phi
               << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
               << (scene.eta_hat > 0 ? std::to_string(scene.gammadot_hat / scene.eta_hat) : std::string("inf"))
               << "\nrheodem: box " << box.lengths().x << " x " << box.lengths().y << " x " << box.lengths().z
@@ -176,18 +187,28 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
         }
       }
     }
+  } catch (const core::InstabilityError&) {
+    // Every rank stops here together: keep what is known to be good.
+    const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
+    if (root) {
+      write_state(path("last_good_state.csv"), good, sim.last_good_box(),
+                  "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+      io::write_stress_csv(path("stress.csv"), sim.samples());
+    }
+    throw;
   } catch (const std::exception&) {
-    // Whatever stopped the run (a blow-up, a failed allocation), keep what is known to be good.
-    write_state(path("last_good_state.csv"), sim.last_good_state(), sim.last_good_box(),
-                "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
-    io::write_stress_csv(path("stress.csv"), sim.samples());
+    if (mpi.size() == 1) {  // on many ranks the others may be waiting in a collective: no gather, main aborts
+      write_state(path("last_good_state.csv"), sim.last_good_state(), sim.last_good_box(),
+                  "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+      io::write_stress_csv(path("stress.csv"), sim.samples());
+    }
     throw;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
 
   const auto output_start = Clock::now();
   io::RunReport report;
-  report.n_particles = init.particles.size();
+  report.n_particles = n_total;
   report.phi = phi;
   report.box_lengths = sim.box().lengths();
   report.box_tilt = sim.box().tilt();
@@ -198,23 +219,25 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   report.wall_seconds = wall;
   report.rebuilds = sim.rebuild_count();
   report.neighbor_pairs_per_particle =
-      static_cast<double>(exchange.sum_all(static_cast<std::int64_t>(sim.pair_count()))) /
-      static_cast<double>(init.particles.size());
+      static_cast<double>(exchange.sum_all(static_cast<std::int64_t>(sim.pair_count()))) / static_cast<double>(n_total);
   report.ranks = mpi.size();
   report.kernel = kernel_name(params);
   try {
-    report.steady = analysis::steady_state(sim.samples(), params.shear_rate, params.fluid.eta, init.particles.size(),
+    report.steady = analysis::steady_state(sim.samples(), params.shear_rate, params.fluid.eta, n_total,
                                            scene.discard_strain, scene.discard_steps);
   } catch (const std::runtime_error& e) {
     report.steady_error = e.what();
   }
 
-  write_state(path("final_state.csv"), sim.owned_state(), sim.box(),
-              "final state, step " + std::to_string(sim.step_count()));
-  io::write_stress_csv(path("stress.csv"), sim.samples());
+  const auto final_state = comm::gather_particles(mpi.comm(), sim.owned_state());
+  if (root) {
+    write_state(path("final_state.csv"), final_state, sim.box(),
+                "final state, step " + std::to_string(sim.step_count()));
+    io::write_stress_csv(path("stress.csv"), sim.samples());
+  }
   sim.timers().output += std::chrono::duration<double>(Clock::now() - output_start).count();
   report.timers = sim.timers();
-  io::write_summary_json(path("summary.json"), scene, report);
+  if (root) io::write_summary_json(path("summary.json"), scene, report);
 
   if (root) {
     std::cout << "rheodem: done, " << report.steps << " steps in " << format_duration(wall) << " ("

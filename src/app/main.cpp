@@ -32,7 +32,7 @@ int main(int argc, char** argv) {
     if (mpi.rank() == 0) std::cerr << "rheodem: error: " << e.what() << std::endl;
     code = 2;
   } catch (const rheodem::core::InstabilityError& e) {
-    if (mpi.rank() == 0)
+    if (e.reporter())
       std::cerr << "rheodem: error: " << e.what() << "\nrheodem: the last good state was written to last_good_state.csv"
                 << std::endl;
     code = 3;

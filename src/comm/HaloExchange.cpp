@@ -1,24 +1,122 @@
 #include "comm/HaloExchange.hpp"
 
+#include <algorithm>
 #include <sstream>
 #include <stdexcept>
+#include <unordered_map>
 
 namespace rheodem::comm {
 
 using core::Int3;
 using core::Vec3;
 
+namespace {
+constexpr int kTagForward = 101, kTagReverse = 102;
+constexpr std::size_t kStaticDoubles = 16;    // id, radius, 1/m, 1/I, image(3), x(3), v(3), ω(3)
+constexpr std::size_t kForwardDoubles = 9;    // x, v, ω
+constexpr std::size_t kReverseDoubles = 6;    // f, τ
+constexpr std::size_t kParticleDoubles = 16;  // x, v, ω, radius, 1/m, 1/I, id, image
+constexpr std::size_t kHistoryDoubles = 5;    // id_i, id_j, u^t
+
+void put(std::vector<double>& b, const Vec3& v) {
+  b.insert(b.end(), {v.x, v.y, v.z});
+}
+Vec3 get(const double* p) {
+  return {p[0], p[1], p[2]};
+}
+}  // namespace
+
 HaloExchange::HaloExchange(MPI_Comm comm) : comm_(comm) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
-  if (size_ != 1) {
-    throw std::runtime_error(
-        "the halo exchange of this version runs on a single MPI rank; start rheodem with one rank");
-  }
+  int dims[3] = {0, 0, 0};
+  MPI_Dims_create(size_, 3, dims);
+  decomposition_ = std::make_unique<CartesianDecomposition>(std::array<int, 3>{dims[0], dims[1], dims[2]});
 }
 
-void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box) {
-  for (std::size_t i = 0; i < store.n_owned(); ++i) store.image[i] = store.image[i] + box.wrap(store.x[i], store.v[i]);
+bool HaloExchange::owns(const Vec3& x, const core::Box& box) const {
+  Vec3 y = x;
+  box.wrap(y);
+  return decomposition_->owner(box.to_fractional(y)) == rank_;
+}
+
+void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box, core::ContactHistoryMap& history) {
+  const std::size_t n = store.n_owned();
+  for (std::size_t i = 0; i < n; ++i) store.image[i] = store.image[i] + box.wrap(store.x[i], store.v[i]);
+  if (size_ == 1) return;
+
+  std::vector<int> destination(n);
+  std::unordered_map<std::int64_t, int> leaving;  // id -> new owner
+  for (std::size_t i = 0; i < n; ++i) {
+    destination[i] = decomposition_->owner(box.to_fractional(store.x[i]));
+    if (destination[i] != rank_) leaving.emplace(store.id[i], destination[i]);
+  }
+  // Pack: per destination rank, [n_particles, n_history, particle records..., history records...].
+  std::vector<std::vector<double>> particles(static_cast<std::size_t>(size_)), entries(particles.size());
+  std::vector<std::size_t> keep;
+  keep.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (destination[i] == rank_) {
+      keep.push_back(i);
+      continue;
+    }
+    auto& b = particles[static_cast<std::size_t>(destination[i])];
+    put(b, store.x[i]);
+    put(b, store.v[i]);
+    put(b, store.omega[i]);
+    b.insert(b.end(), {store.radius[i], store.inv_mass[i], store.inv_inertia[i], static_cast<double>(store.id[i]),
+                       static_cast<double>(store.image[i].x), static_cast<double>(store.image[i].y),
+                       static_cast<double>(store.image[i].z)});
+  }
+  if (!leaving.empty()) {
+    for (auto it = history.begin(); it != history.end();) {
+      const auto found = leaving.find(core::key_first_id(it->first));
+      if (found == leaving.end()) {
+        ++it;
+        continue;
+      }
+      auto& b = entries[static_cast<std::size_t>(found->second)];
+      b.insert(b.end(), {static_cast<double>(it->first >> 32), static_cast<double>(it->first & 0xffffffffu)});
+      put(b, it->second);
+      it = history.erase(it);
+    }
+  }
+  std::vector<int> send_counts(particles.size()), recv_counts(particles.size()), send_displ(particles.size()),
+      recv_displ(particles.size());
+  std::vector<double> send;
+  for (std::size_t r = 0; r < particles.size(); ++r) {
+    send_displ[r] = static_cast<int>(send.size());
+    send.push_back(static_cast<double>(particles[r].size() / kParticleDoubles));
+    send.push_back(static_cast<double>(entries[r].size() / kHistoryDoubles));
+    send.insert(send.end(), particles[r].begin(), particles[r].end());
+    send.insert(send.end(), entries[r].begin(), entries[r].end());
+    send_counts[r] = static_cast<int>(send.size()) - send_displ[r];
+  }
+  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
+  int total = 0;
+  for (std::size_t r = 0; r < particles.size(); ++r) {
+    recv_displ[r] = total;
+    total += recv_counts[r];
+  }
+  std::vector<double> recv(static_cast<std::size_t>(total));
+  MPI_Alltoallv(send.data(), send_counts.data(), send_displ.data(), MPI_DOUBLE, recv.data(), recv_counts.data(),
+                recv_displ.data(), MPI_DOUBLE, comm_);
+
+  store.keep_owned(keep);
+  for (std::size_t r = 0; r < particles.size(); ++r) {
+    const double* p = recv.data() + recv_displ[r];
+    const auto n_particles = static_cast<std::size_t>(p[0]);
+    const auto n_entries = static_cast<std::size_t>(p[1]);
+    p += 2;
+    for (std::size_t k = 0; k < n_particles; ++k, p += kParticleDoubles) {
+      store.add_owned_raw(
+          get(p), get(p + 3), get(p + 6), p[9], p[10], p[11], static_cast<std::int64_t>(p[12]),
+          {static_cast<std::int32_t>(p[13]), static_cast<std::int32_t>(p[14]), static_cast<std::int32_t>(p[15])});
+    }
+    for (std::size_t k = 0; k < n_entries; ++k, p += kHistoryDoubles) {
+      history[core::pair_key(static_cast<std::int64_t>(p[0]), static_cast<std::int64_t>(p[1]))] = get(p + 2);
+    }
+  }
 }
 
 void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, double margin) {
@@ -40,6 +138,7 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
       throw std::invalid_argument(msg.str());
     }
   }
+  std::vector<std::vector<std::pair<std::uint32_t, Int3>>> exports(static_cast<std::size_t>(size_));
   for (std::size_t i = 0; i < n_owned; ++i) {
     const Vec3 s = box.to_fractional(store.x[i]);
     for (int nz = -1; nz <= 1; ++nz) {
@@ -47,49 +146,170 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
       for (int ny = -1; ny <= 1; ++ny) {
         if (s.y + ny < -w.y || s.y + ny >= 1.0 + w.y) continue;
         for (int nx = -1; nx <= 1; ++nx) {
-          if (nx == 0 && ny == 0 && nz == 0) continue;
           if (s.x + nx < -w.x || s.x + nx >= 1.0 + w.x) continue;
-          ghost_source_.push_back(static_cast<std::uint32_t>(i));
-          ghost_image_.push_back({nx, ny, nz});
+          const bool self_image = nx == 0 && ny == 0 && nz == 0;
+          const Vec3 image{s.x + nx, s.y + ny, s.z + nz};
+          decomposition_->for_each_rank_near(image, w, [&](int r) {
+            if (self_image && r == rank_) return;
+            exports[static_cast<std::size_t>(r)].push_back({static_cast<std::uint32_t>(i), Int3{nx, ny, nz}});
+          });
         }
       }
     }
   }
-  store.resize_ghosts(ghost_source_.size());
-  for (std::size_t k = 0; k < ghost_source_.size(); ++k) {
-    const std::size_t g = n_owned + k, src = ghost_source_[k];
-    store.radius[g] = store.radius[src];
-    store.inv_mass[g] = store.inv_mass[src];
-    store.inv_inertia[g] = store.inv_inertia[src];
-    store.id[g] = store.id[src];
-    store.image[g] = ghost_image_[k];
+  std::vector<int> send_counts(exports.size()), recv_counts(exports.size());
+  for (std::size_t r = 0; r < exports.size(); ++r) send_counts[r] = static_cast<int>(exports[r].size());
+  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
+
+  links_.clear();
+  std::size_t n_ghost = 0;
+  for (std::size_t r = 0; r < exports.size(); ++r) {
+    if (send_counts[r] == 0 && recv_counts[r] == 0) continue;
+    Link link;
+    link.rank = static_cast<int>(r);
+    for (const auto& [index, image] : exports[r]) {
+      link.export_index.push_back(index);
+      link.export_image.push_back(image);
+    }
+    link.import_begin = n_ghost;
+    link.import_count = static_cast<std::size_t>(recv_counts[r]);
+    n_ghost += link.import_count;
+    links_.push_back(std::move(link));
   }
-  forward(store, box);
+  send_buffer_.assign(links_.size(), {});
+  recv_buffer_.assign(links_.size(), {});
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    auto& b = send_buffer_[q];
+    b.clear();
+    for (std::size_t k = 0; k < links_[q].export_index.size(); ++k) {
+      const std::uint32_t i = links_[q].export_index[k];
+      const Int3 n = links_[q].export_image[k];
+      b.insert(b.end(), {static_cast<double>(store.id[i]), store.radius[i], store.inv_mass[i], store.inv_inertia[i],
+                         static_cast<double>(n.x), static_cast<double>(n.y), static_cast<double>(n.z)});
+      put(b, store.x[i]);
+      put(b, store.v[i]);
+      put(b, store.omega[i]);
+    }
+  }
+  exchange_buffers(kStaticDoubles, kStaticDoubles, false);
+
+  store.resize_ghosts(n_ghost);
+  ghost_source_.resize(n_ghost);
+  ghost_image_.resize(n_ghost);
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    for (std::size_t k = 0; k < link.import_count; ++k) {
+      const double* p = recv_buffer_[q].data() + k * kStaticDoubles;
+      const std::size_t gk = link.import_begin + k, g = n_owned + gk;
+      const Int3 n{static_cast<std::int32_t>(p[4]), static_cast<std::int32_t>(p[5]), static_cast<std::int32_t>(p[6])};
+      store.id[g] = static_cast<std::int64_t>(p[0]);
+      store.radius[g] = p[1];
+      store.inv_mass[g] = p[2];
+      store.inv_inertia[g] = p[3];
+      store.image[g] = n;
+      store.x[g] = get(p + 7) + box.image_shift(n);
+      store.v[g] = get(p + 10) + box.image_velocity_shift(n);
+      store.omega[g] = get(p + 13);
+      ghost_image_[gk] = n;
+      ghost_source_[gk] = link.rank == rank_ ? static_cast<std::int64_t>(link.export_index[k]) : -1;
+    }
+  }
+}
+
+void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_import, bool reverse_direction) {
+  // Forward: we send per_export doubles for each export and receive per_import for each import; reverse swaps
+  // the roles. One message each way per link (possibly empty), so both sides always agree on what to expect.
+  std::vector<MPI_Request> requests;
+  requests.reserve(2 * links_.size());
+  const int tag = reverse_direction ? kTagReverse : kTagForward;
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    const std::size_t incoming =
+        reverse_direction ? link.export_index.size() * per_export : link.import_count * per_import;
+    if (link.rank == rank_) {
+      recv_buffer_[q] = send_buffer_[q];  // periodic self-images: exports and imports are the same list
+      continue;
+    }
+    recv_buffer_[q].resize(incoming);
+    requests.emplace_back();
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming), MPI_DOUBLE, link.rank, tag, comm_, &requests.back());
+  }
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;
+    requests.emplace_back();
+    MPI_Isend(send_buffer_[q].data(), static_cast<int>(send_buffer_[q].size()), MPI_DOUBLE, links_[q].rank, tag, comm_,
+              &requests.back());
+  }
+  MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
 }
 
 void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
   const std::size_t n_owned = store.n_owned();
-  for (std::size_t k = 0; k < ghost_source_.size(); ++k) {
-    const std::size_t g = n_owned + k, src = ghost_source_[k];
-    store.x[g] = store.x[src] + box.image_shift(ghost_image_[k]);
-    store.v[g] = store.v[src] + box.image_velocity_shift(ghost_image_[k]);
-    store.omega[g] = store.omega[src];
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    auto& b = send_buffer_[q];
+    b.resize(links_[q].export_index.size() * kForwardDoubles);
+    double* p = b.data();
+    for (const std::uint32_t i : links_[q].export_index) {
+      const Vec3 fields[3] = {store.x[i], store.v[i], store.omega[i]};
+      for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
+    }
+  }
+  exchange_buffers(kForwardDoubles, kForwardDoubles, false);
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    for (std::size_t k = 0; k < link.import_count; ++k) {
+      const double* p = recv_buffer_[q].data() + k * kForwardDoubles;
+      const std::size_t gk = link.import_begin + k, g = n_owned + gk;
+      store.x[g] = get(p) + box.image_shift(ghost_image_[gk]);
+      store.v[g] = get(p + 3) + box.image_velocity_shift(ghost_image_[gk]);
+      store.omega[g] = get(p + 6);
+    }
   }
 }
 
 void HaloExchange::reverse(core::ParticleStore& store) {
   const std::size_t n_owned = store.n_owned();
-  for (std::size_t k = 0; k < ghost_source_.size(); ++k) {
-    const std::size_t g = n_owned + k, src = ghost_source_[k];
-    store.force[src] += store.force[g];
-    store.torque[src] += store.torque[g];
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    auto& b = send_buffer_[q];
+    b.resize(links_[q].import_count * kReverseDoubles);
+    double* p = b.data();
+    for (std::size_t k = 0; k < links_[q].import_count; ++k) {
+      const std::size_t g = n_owned + links_[q].import_begin + k;
+      const Vec3 fields[2] = {store.force[g], store.torque[g]};
+      for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
+    }
   }
+  exchange_buffers(kReverseDoubles, kReverseDoubles, true);
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    for (std::size_t k = 0; k < link.export_index.size(); ++k) {
+      const double* p = recv_buffer_[q].data() + k * kReverseDoubles;
+      store.force[link.export_index[k]] += get(p);
+      store.torque[link.export_index[k]] += get(p + 3);
+    }
+  }
+}
+
+std::size_t HaloExchange::forward_bytes() const {
+  std::size_t n = 0;
+  for (const auto& link : links_)
+    if (link.rank != rank_) n += link.export_index.size() * kForwardDoubles * sizeof(double);
+  return n;
+}
+
+std::size_t HaloExchange::forward_messages() const {
+  return static_cast<std::size_t>(
+      std::count_if(links_.begin(), links_.end(), [&](const Link& l) { return l.rank != rank_; }));
 }
 
 double HaloExchange::max_all(double value) {
   double out = value;
   MPI_Allreduce(&value, &out, 1, MPI_DOUBLE, MPI_MAX, comm_);
   return out;
+}
+
+void HaloExchange::max_all(std::span<double> values) {
+  MPI_Allreduce(MPI_IN_PLACE, values.data(), static_cast<int>(values.size()), MPI_DOUBLE, MPI_MAX, comm_);
 }
 
 void HaloExchange::sum_all(std::span<double> values) {
@@ -99,6 +319,36 @@ void HaloExchange::sum_all(std::span<double> values) {
 std::int64_t HaloExchange::sum_all(std::int64_t value) {
   std::int64_t out = value;
   MPI_Allreduce(&value, &out, 1, MPI_INT64_T, MPI_SUM, comm_);
+  return out;
+}
+
+std::vector<core::ParticleState> gather_particles(MPI_Comm comm, const std::vector<core::ParticleState>& local) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  std::vector<double> send;
+  send.reserve(local.size() * 11);
+  for (const auto& p : local) {
+    send.insert(send.end(), {static_cast<double>(p.id), p.diameter});
+    put(send, p.position);
+    put(send, p.velocity);
+    put(send, p.omega);
+  }
+  const int count = static_cast<int>(send.size());
+  std::vector<int> counts(static_cast<std::size_t>(size)), displ(static_cast<std::size_t>(size));
+  MPI_Gather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm);
+  int total = 0;
+  for (std::size_t r = 0; r < counts.size(); ++r) {
+    displ[r] = total;
+    total += counts[r];
+  }
+  std::vector<double> all(rank == 0 ? static_cast<std::size_t>(total) : 0);
+  MPI_Gatherv(send.data(), count, MPI_DOUBLE, all.data(), counts.data(), displ.data(), MPI_DOUBLE, 0, comm);
+  std::vector<core::ParticleState> out;
+  for (std::size_t k = 0; k + 11 <= all.size(); k += 11) {
+    out.push_back(
+        {static_cast<std::int64_t>(all[k]), all[k + 1], get(&all[k + 2]), get(&all[k + 5]), get(&all[k + 8])});
+  }
   return out;
 }
 

@@ -1,50 +1,76 @@
-// The communication layer's implementation of core::Exchange.
+// The communication layer's implementation of core::Exchange: spatial decomposition, halo and migration.
 //
-// A halo plan is built at every neighbour-list rebuild and executed every step. It holds only ids of sources
-// (local indices), ranks and integer image offsets; the position shift H n and the Lees–Edwards velocity shift
-// ny γ̇ Ly are computed from the current box when the plan is executed, so they never go stale as the tilt grows.
+// A halo plan is built at every neighbour-list rebuild and executed every step. It holds only local indices of
+// sources, ranks and integer image offsets; the position shift H n and the Lees–Edwards velocity shift ny γ̇ Ly are
+// applied by the importing rank from the current box when the plan is executed, so they never go stale as the tilt
+// grows, and a ghost's position is its source's bits plus the same shift whatever the rank count.
 //
-// Vocabulary: a ghost is *exported* by the rank owning its source and *imported* by the rank that stores it. With
-// one rank every ghost is a periodic image of an owned particle, exported to and imported by the same rank; the
-// plan's entries are then executed as local copies. The same plan structure carries the neighbour-rank lists of a
-// spatial decomposition.
+// Vocabulary: a ghost is *exported* by the rank owning its source and *imported* by the rank that stores it. A
+// rank exports an image n of an owned particle to every rank whose region, widened by the list cut-off, contains
+// it — itself included for n ≠ 0 (periodic images), which is the whole halo on one rank. Self-exports are local
+// copies; the rest are point-to-point messages to the ranks found that way (not a fixed six-face swap), so thin
+// regions and any rank grid work.
 #pragma once
 
 #include <mpi.h>
 
 #include <cstdint>
+#include <memory>
 #include <vector>
 
+#include "comm/Decomposition.hpp"
 #include "core/Exchange.hpp"
 
 namespace rheodem::comm {
 
 class HaloExchange final : public core::Exchange {
  public:
+  /// Cartesian decomposition over the ranks of `comm` (MPI_Dims_create).
   explicit HaloExchange(MPI_Comm comm);
 
   int rank() const override { return rank_; }
   int size() const override { return size_; }
+  const Decomposition& decomposition() const { return *decomposition_; }
 
-  void migrate(core::ParticleStore& store, const core::Box& box) override;
+  void migrate(core::ParticleStore& store, const core::Box& box, core::ContactHistoryMap& history) override;
+  bool owns(const core::Vec3& x, const core::Box& box) const override;
   void build_halo(core::ParticleStore& store, const core::Box& box, double margin) override;
   void forward(core::ParticleStore& store, const core::Box& box) override;
   void reverse(core::ParticleStore& store) override;
 
   double max_all(double value) override;
+  void max_all(std::span<double> values) override;
   void sum_all(std::span<double> values) override;
   std::int64_t sum_all(std::int64_t value) override;
 
   std::size_t ghost_count() const override { return ghost_source_.size(); }
   std::int64_t ghost_source(std::size_t k) const override { return ghost_source_[k]; }
 
+  /// Bytes and messages sent per forward exchange (for the scaling benchmarks).
+  std::size_t forward_bytes() const;
+  std::size_t forward_messages() const;
+
  private:
+  struct Link {  // one neighbouring rank (or this rank, for periodic self-images)
+    int rank = 0;
+    std::vector<std::uint32_t> export_index;  // local sources sent to it
+    std::vector<core::Int3> export_image;
+    std::size_t import_begin = 0, import_count = 0;  // its ghosts in our ghost range
+  };
+  void exchange_buffers(std::size_t doubles_per_export, std::size_t doubles_per_import, bool reverse_direction);
+
   MPI_Comm comm_;
   int rank_ = 0;
   int size_ = 1;
-  // Local part of the plan: ghost k (store index n_owned + k) is source ghost_source_[k] shifted by ghost_image_[k].
-  std::vector<std::uint32_t> ghost_source_;
+  std::unique_ptr<Decomposition> decomposition_;
+  std::vector<Link> links_;
+  std::vector<std::int64_t> ghost_source_;  // local source index, or −1 when the source is on another rank
   std::vector<core::Int3> ghost_image_;
+  // message buffers, reused: per link, outgoing and incoming
+  std::vector<std::vector<double>> send_buffer_, recv_buffer_;
 };
+
+/// Gathers every rank's particles on rank 0 (others get an empty vector). Collective.
+std::vector<core::ParticleState> gather_particles(MPI_Comm comm, const std::vector<core::ParticleState>& local);
 
 }  // namespace rheodem::comm

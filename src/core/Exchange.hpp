@@ -9,6 +9,7 @@
 #include <span>
 
 #include "core/Box.hpp"
+#include "core/ContactHistory.hpp"
 #include "core/ParticleStore.hpp"
 
 namespace rheodem::core {
@@ -21,8 +22,13 @@ class Exchange {
   virtual int size() const = 0;
 
   /// \pre no ghosts. \post every owned particle lies in this rank's region of the primary cell (fractional
-  /// coordinates in [0, 1)), its image counter updated and its velocity shifted by any Lees–Edwards offset crossed.
-  virtual void migrate(ParticleStore& store, const Box& box) = 0;
+  /// coordinates in [0, 1)), its image counter updated and its velocity shifted by any Lees–Edwards offset crossed;
+  /// particles that left the region were sent to their new owners with the history entries of the pairs whose
+  /// smaller id they carry.
+  virtual void migrate(ParticleStore& store, const Box& box, ContactHistoryMap& history) = 0;
+
+  /// Whether this rank owns the point x (after wrapping into the primary cell).
+  virtual bool owns(const Vec3& x, const Box& box) const = 0;
 
   /// Builds the halo plan and fills the ghost range: every image of every particle within perpendicular distance
   /// `margin` of this rank's region, each tagged with its integer image offset.
@@ -36,6 +42,7 @@ class Exchange {
   virtual void reverse(ParticleStore& store) = 0;
 
   virtual double max_all(double value) = 0;
+  virtual void max_all(std::span<double> values) = 0;
   virtual void sum_all(std::span<double> values) = 0;
   virtual std::int64_t sum_all(std::int64_t value) = 0;
 

@@ -69,6 +69,30 @@ struct ParticleStore {
     ++n_owned_;
   }
 
+  /// Appends an owned particle with its derived fields as they were on another rank (migration).
+  void add_owned_raw(const Vec3& x_, const Vec3& v_, const Vec3& w_, double radius_, double inv_mass_,
+                     double inv_inertia_, std::int64_t id_, const Int3& image_) {
+    clear_ghosts();
+    x.push_back(x_);
+    v.push_back(v_);
+    omega.push_back(w_);
+    force.push_back({});
+    torque.push_back({});
+    radius.push_back(radius_);
+    inv_mass.push_back(inv_mass_);
+    inv_inertia.push_back(inv_inertia_);
+    id.push_back(id_);
+    image.push_back(image_);
+    ++n_owned_;
+  }
+
+  /// Keeps the owned particles at indices `keep` (in that order) and drops the rest and all ghosts.
+  void keep_owned(const std::vector<std::size_t>& keep) {
+    permute_owned(keep);
+    n_owned_ = keep.size();
+    resize_all(n_owned_);
+  }
+
   ParticleState state(std::size_t i) const { return {id[i], 2.0 * radius[i], x[i], v[i], omega[i]}; }
 
   /// Reorders the owned range: new index k holds old index order[k]. Ghosts are dropped.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 namespace rheodem::core {
@@ -21,10 +22,6 @@ class ScopedTimer {
   double& sink_;
   Clock::time_point start_;
 };
-
-inline std::uint64_t pair_key(std::int64_t a, std::int64_t b) {
-  return (static_cast<std::uint64_t>(a) << 32) | static_cast<std::uint64_t>(b);
-}
 
 }  // namespace
 
@@ -54,6 +51,7 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
   SimulationParams no_history = params_;
   no_history.dt = 0.0;
   compute_forces(false, no_history);
+  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction));
   snapshot_good_state();
 }
 
@@ -79,7 +77,7 @@ void Simulation::rebuild() {
   }
 
   store_.clear_ghosts();
-  exchange_.migrate(store_, box_);
+  exchange_.migrate(store_, box_, history_cold_);
   if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0) {
     store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
   }
@@ -178,11 +176,9 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params) {
     ScopedTimer timer(timers_.force);
     std::fill(store_.force.begin(), store_.force.end(), Vec3{});
     std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
-    PairForceStats stats;
     if (tally) tally_ = PairTally{};
     compute_pair_forces(kernel_variant(params, tally), store_, list_, history_, params, tally ? &tally_ : nullptr,
-                        stats, &pair_results_);
-    check_stability(stats);
+                        force_stats_, &pair_results_);
     if (params.deterministic) {
       gather_pair_results();  // every share is local: nothing to return to other ranks
       return;
@@ -192,16 +188,18 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params) {
   exchange_.reverse(store_);
 }
 
-void Simulation::check_stability(const PairForceStats& stats) const {
-  if (!(stats.max_overlap_fraction <= params_.max_overlap)) {
-    std::ostringstream msg;
-    msg << "unstable at step " << step_ << ": particles " << store_.id[stats.worst_i] << " and "
-        << store_.id[stats.worst_j] << " overlap by " << stats.max_overlap_fraction
-        << " d_ij (limit run.max_overlap = " << params_.max_overlap << "); the time step (dt = " << params_.dt
-        << ") is likely too large for the contact stiffness or the shear "
-        << "rate too close to the soft limit";
-    throw InstabilityError(msg.str());
+void Simulation::check_overlap(double global_max_overlap) const {
+  if (global_max_overlap <= params_.max_overlap) return;  // false for NaN too
+  const bool here = force_stats_.max_overlap_fraction == global_max_overlap;
+  std::ostringstream msg;
+  msg << "unstable at step " << step_ << ": ";
+  if (here) {
+    msg << "particles " << store_.id[force_stats_.worst_i] << " and " << store_.id[force_stats_.worst_j] << " ";
   }
+  msg << "overlap by " << global_max_overlap << " d_ij (limit run.max_overlap = " << params_.max_overlap
+      << "); the time step (dt = " << params_.dt << ") is likely too large for the contact stiffness or the shear "
+      << "rate too close to the soft limit";
+  throw InstabilityError(msg.str(), here || (exchange_.rank() == 0 && !std::isfinite(global_max_overlap)));
 }
 
 void Simulation::step() {
@@ -232,17 +230,36 @@ void Simulation::step() {
   }
   ++step_;
 
-  const double max_disp = std::sqrt(max_disp2);
-  if (!std::isfinite(max_disp) || max_disp > params_.skin) {
-    std::ostringstream msg;
-    msg << "unstable at step " << step_ << ": particle " << store_.id[worst] << " moved " << max_disp
-        << " d since the last neighbour-list build (more than the skin " << params_.skin
-        << " in one step, or not finite): velocity " << store_.v[worst].x << ", " << store_.v[worst].y << ", "
-        << store_.v[worst].z << "; the time step (dt = " << params_.dt << ") is likely too large";
-    throw InstabilityError(msg.str());
-  }
+  // One reduction per step carries the rebuild criterion, the largest displacement and the last step's largest
+  // overlap, so every rank takes the same decisions and stops together.
+  const double local_disp = std::sqrt(max_disp2);
   const double affine = std::abs(box_.total_strain() - reference_strain_) * list_cutoff();
-  const double criterion = exchange_.max_all(2.0 * max_disp + affine);
+  const auto sanitize = [](double v) { return std::isnan(v) ? std::numeric_limits<double>::infinity() : v; };
+  double reduced[3] = {sanitize(2.0 * local_disp + affine), sanitize(local_disp),
+                       sanitize(force_stats_.max_overlap_fraction)};
+  exchange_.max_all(reduced);
+  const double criterion = reduced[0], max_disp = reduced[1];
+  check_overlap(reduced[2]);
+  if (pending_good_) {  // the state saved at the end of the last rebuild step has now passed its overlap check
+    std::swap(last_good_, pending_.particles);
+    last_good_box_ = pending_.box;
+    last_good_step_ = pending_.step;
+    pending_good_ = false;
+  }
+  if (!std::isfinite(max_disp) || max_disp > params_.skin) {
+    const bool here = sanitize(local_disp) == max_disp;
+    std::ostringstream msg;
+    msg << "unstable at step " << step_ << ": ";
+    if (here) {
+      msg << "particle " << store_.id[worst] << " moved " << local_disp << " d since the last neighbour-list build "
+          << "(velocity " << store_.v[worst].x << ", " << store_.v[worst].y << ", " << store_.v[worst].z << "), ";
+    } else {
+      msg << "a particle moved " << max_disp << " d since the last neighbour-list build, ";
+    }
+    msg << "more than the skin " << params_.skin << " in one step or not finite; the time step (dt = " << params_.dt
+        << ") is likely too large";
+    throw InstabilityError(msg.str(), here);
+  }
   const bool rebuilding = flipped || criterion > params_.skin;
   if (flipped) {
     // Keep unwrapped positions x + H·image: the flip changed a2 by ∓a1, so each y crossing now counts ±1 in x.
@@ -266,7 +283,14 @@ void Simulation::step() {
     }
   }
   if (sampling) sample();
-  if (rebuilding) snapshot_good_state();  // a consistent state (x, v, ω at the same time) that passed the checks
+  if (rebuilding) {
+    // A consistent state (x, v, ω at the same time); it becomes the last good one once the next step has checked
+    // the overlaps of its forces.
+    pending_.particles = owned_state();
+    pending_.box = box_;
+    pending_.step = step_;
+    pending_good_ = true;
+  }
 }
 
 void Simulation::sample() {

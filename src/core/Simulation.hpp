@@ -46,9 +46,15 @@ struct StressSample {
 
 /// Thrown when the run leaves the regime the integrator can handle (NaN, excessive overlap, a particle outrunning
 /// the neighbour list). The message names the step, particles and likely cause.
+/// Every rank throws it together (the checks are reduced over ranks); `reporter` is true on the rank that saw the
+/// worst value and holds the particle ids, so exactly one rank prints the message.
 class InstabilityError : public std::runtime_error {
  public:
-  using std::runtime_error::runtime_error;
+  InstabilityError(const std::string& what, bool reporter) : std::runtime_error(what), reporter_(reporter) {}
+  bool reporter() const { return reporter_; }
+
+ private:
+  bool reporter_;
 };
 
 /// Wall-clock time per phase of the step.
@@ -92,7 +98,7 @@ class Simulation {
   void gather_pair_results();
   void snapshot_good_state();
   void sample();
-  void check_stability(const PairForceStats& stats) const;
+  void check_overlap(double global_max_overlap) const;
   double list_cutoff() const;
 
   SimulationParams params_;
@@ -100,9 +106,9 @@ class Simulation {
   Exchange& exchange_;
   ParticleStore store_;
   NeighborList list_;
-  std::vector<Vec3> history_;                             // hot form, aligned with list_
-  std::unordered_map<std::uint64_t, Vec3> history_cold_;  // keyed by (smaller id, larger id)
-  std::vector<Vec3> reference_fractional_;                // owned s at the last build
+  std::vector<Vec3> history_;               // hot form, aligned with list_
+  ContactHistoryMap history_cold_;          // keyed by (smaller id, larger id)
+  std::vector<Vec3> reference_fractional_;  // owned s at the last build
   // Deterministic summation (params.deterministic): per-entry pair results and, per owned particle, the entries
   // that act on it in partner-id order (top bit set: the particle is the entry's partner j, so the force flips).
   PairResults pair_results_;
@@ -115,9 +121,16 @@ class Simulation {
   std::int64_t step_ = 0;
   std::int64_t rebuilds_ = 0;
   PairTally tally_;
+  PairForceStats force_stats_;  // from the last force evaluation, checked (over all ranks) at the next step
   std::vector<StressSample> samples_;
   std::vector<ParticleState> last_good_;
   Box last_good_box_;
+  struct Snapshot {
+    std::vector<ParticleState> particles;
+    Box box;
+    std::int64_t step = 0;
+  } pending_;
+  bool pending_good_ = false;
   std::int64_t last_good_step_ = 0;
   PhaseTimers timers_;
 };

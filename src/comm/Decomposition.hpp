@@ -1,0 +1,63 @@
+// Which rank owns which part of the primary cell, in fractional coordinates.
+//
+// Ownership is decided on fractional coordinates s ∈ [0, 1)³ of the sheared cell, so a particle that follows the
+// affine shear flow keeps its owner while the box tilts and flips (a flip changes s_x, which is why it forces a
+// rebuild with migration). The halo code only asks two questions, so other partitions (METIS over cells) can be
+// added behind the same interface.
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <functional>
+
+#include "core/Vec3.hpp"
+
+namespace rheodem::comm {
+
+class Decomposition {
+ public:
+  virtual ~Decomposition() = default;
+  /// Rank owning the fractional point s ∈ [0, 1)³.
+  virtual int owner(const core::Vec3& s) const = 0;
+  /// Calls visit(rank) once for every rank whose region, widened by w[a] on both sides of each axis a, contains s
+  /// (s may lie outside [0, 1)³: it is then a periodic image).
+  virtual void for_each_rank_near(const core::Vec3& s, const core::Vec3& w,
+                                  const std::function<void(int)>& visit) const = 0;
+};
+
+/// A dims[0] × dims[1] × dims[2] grid of equal slabs of fractional space; rank = (cz dims[1] + cy) dims[0] + cx.
+class CartesianDecomposition final : public Decomposition {
+ public:
+  explicit CartesianDecomposition(std::array<int, 3> dims) : dims_(dims) {}
+  const std::array<int, 3>& dims() const { return dims_; }
+
+  int owner(const core::Vec3& s) const override {
+    int c[3];
+    for (int a = 0; a < 3; ++a) {
+      c[a] = static_cast<int>(s[a] * dims_[a]);
+      c[a] = c[a] < 0 ? 0 : (c[a] >= dims_[a] ? dims_[a] - 1 : c[a]);
+    }
+    return (c[2] * dims_[1] + c[1]) * dims_[0] + c[0];
+  }
+
+  void for_each_rank_near(const core::Vec3& s, const core::Vec3& w,
+                          const std::function<void(int)>& visit) const override {
+    int lo[3], hi[3];
+    for (int a = 0; a < 3; ++a) {
+      // slab c covers [c/d, (c+1)/d); widened, it contains s when c/d − w ≤ s < (c+1)/d + w
+      lo[a] = static_cast<int>(std::floor((s[a] - w[a]) * dims_[a]));
+      hi[a] = static_cast<int>(std::floor((s[a] + w[a]) * dims_[a]));
+      lo[a] = lo[a] < 0 ? 0 : lo[a];
+      hi[a] = hi[a] >= dims_[a] ? dims_[a] - 1 : hi[a];
+      if (lo[a] > hi[a]) return;
+    }
+    for (int cz = lo[2]; cz <= hi[2]; ++cz)
+      for (int cy = lo[1]; cy <= hi[1]; ++cy)
+        for (int cx = lo[0]; cx <= hi[0]; ++cx) visit((cz * dims_[1] + cy) * dims_[0] + cx);
+  }
+
+ private:
+  std::array<int, 3> dims_;
+};
+
+}  // namespace rheodem::comm
