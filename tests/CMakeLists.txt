@@ -23,3 +23,19 @@ target_compile_definitions(rheodem_physics_tests PRIVATE RHEODEM_SOURCE_DIR="${P
   RHEODEM_EXECUTABLE="$<TARGET_FILE:rheodem>" RHEODEM_TEST_WORKDIR="${CMAKE_CURRENT_BINARY_DIR}/work")
 add_dependencies(rheodem_physics_tests rheodem)
 catch_discover_tests(rheodem_physics_tests TEST_PREFIX "physics: " PROPERTIES LABELS physics ENVIRONMENT "${RHEODEM_TEST_ENV}")
+
+# MPI tests: the same binary under mpiexec at 1, 2, 3 and 4 ranks (oversubscribed on 2 cores); the test main
+# reduces pass/fail over all ranks.
+add_executable(rheodem_mpi_tests test_main_mpi.cpp test_mpi.cpp)
+target_link_libraries(rheodem_mpi_tests PRIVATE rheodem::comm Catch2::Catch2 rheodem_warnings)
+function(rheodem_add_mpi_test name target)
+  cmake_parse_arguments(ARG "" "" "RANKS" ${ARGN})
+  foreach(ranks IN LISTS ARG_RANKS)
+    add_test(NAME "mpi: ${name} (${ranks} ranks)"
+             COMMAND ${MPIEXEC_EXECUTABLE} ${MPIEXEC_NUMPROC_FLAG} ${ranks} ${MPIEXEC_PREFLAGS}
+                     $<TARGET_FILE:${target}> ${MPIEXEC_POSTFLAGS})
+    set_tests_properties("mpi: ${name} (${ranks} ranks)" PROPERTIES PROCESSORS ${ranks} LABELS mpi
+                         ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+  endforeach()
+endfunction()
+rheodem_add_mpi_test("decomposition against one rank" rheodem_mpi_tests RANKS 1 2 3 4)

@@ -277,7 +277,8 @@ void Simulation::step() {
 
   {
     ScopedTimer timer(timers_.integrate);
-    for (std::size_t i = 0; i < n; ++i) {
+    // Migration in rebuild() may have changed the owned set: kick what is owned now.
+    for (std::size_t i = 0; i < store_.n_owned(); ++i) {
       store_.v[i] += (half_dt * store_.inv_mass[i]) * store_.force[i];
       store_.omega[i] += (half_dt * store_.inv_inertia[i]) * store_.torque[i];
     }
