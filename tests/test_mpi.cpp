@@ -155,3 +155,24 @@ TEST_CASE("a dry frictional granular gas: parallel equals serial, particles and 
   for (const auto& q : start) scale += core::sphere_mass(q.diameter) * core::norm(q.velocity);
   CHECK(core::norm(total_momentum() - p0) < 1e-13 * scale);
 }
+
+TEST_CASE("deterministic summation: the same bits on any number of ranks over 2000 steps and a flip", "[mpi]") {
+  for (const bool lubricated : {false, true}) {
+    core::SimulationParams p;
+    p.fluid.eta = lubricated ? 0.002 : 0.0;
+    p.shear_rate = 0.02;  // 2000 steps of 0.02: strain 0.8, through the flip at 0.5
+    p.dt = 0.02;
+    p.skin = 0.05;
+    p.deterministic = true;
+    Vec3 lengths;
+    const auto start = make_state(500, 0.56, lubricated ? 31 : 32, core::Box({1, 1, 1}, p.shear_rate), 0.002, &lengths);
+    const core::Box box(lengths, p.shear_rate, 0.0);
+    std::int64_t flips = 0;
+    const Comparison c = compare_runs(p, box, start, 2000, &flips);
+    INFO((lubricated ? "lubricated" : "dry") << ": max |dx| " << c.position << ", |dv'| " << c.velocity);
+    CHECK(flips == 1);
+    CHECK(c.position == 0.0);
+    CHECK(c.velocity == 0.0);
+    CHECK(c.omega == 0.0);
+  }
+}

@@ -131,9 +131,6 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   const std::string out_dir =
       options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
 
-  if (params.deterministic && mpi.size() > 1) {
-    throw io::SceneError(scene.source + ": parallel.deterministic runs on one rank only in this version");
-  }
   comm::HaloExchange exchange(mpi.comm());
   // Every rank made the same initial state; each keeps the particles in its region.
   std::vector<core::ParticleState> mine;

@@ -11,7 +11,7 @@ using core::Int3;
 using core::Vec3;
 
 namespace {
-constexpr int kTagForward = 101, kTagReverse = 102;
+constexpr int kTagForward = 101, kTagReverse = 102, kTagPlan = 103, kTagResults = 104;
 constexpr std::size_t kStaticDoubles = 16;    // id, radius, 1/m, 1/I, image(3), x(3), v(3), ω(3)
 constexpr std::size_t kForwardDoubles = 9;    // x, v, ω
 constexpr std::size_t kReverseDoubles = 6;    // f, τ
@@ -286,6 +286,103 @@ void HaloExchange::reverse(core::ParticleStore& store) {
       const double* p = recv_buffer_[q].data() + k * kReverseDoubles;
       store.force[link.export_index[k]] += get(p);
       store.torque[link.export_index[k]] += get(p + 3);
+    }
+  }
+}
+
+void HaloExchange::exchange_sized(const std::vector<std::size_t>& incoming, int tag) {
+  std::vector<MPI_Request> requests;
+  requests.reserve(2 * links_.size());
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) {
+      recv_buffer_[q] = send_buffer_[q];
+      continue;
+    }
+    recv_buffer_[q].resize(incoming[q]);
+    requests.emplace_back();
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming[q]), MPI_DOUBLE, links_[q].rank, tag, comm_,
+              &requests.back());
+  }
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;
+    requests.emplace_back();
+    MPI_Isend(send_buffer_[q].data(), static_cast<int>(send_buffer_[q].size()), MPI_DOUBLE, links_[q].rank, tag, comm_,
+              &requests.back());
+  }
+  MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
+}
+
+std::size_t HaloExchange::link_of_ghost(std::size_t k) const {
+  // links_ hold contiguous, ascending import ranges
+  std::size_t lo = 0, hi = links_.size();
+  while (hi - lo > 1) {
+    const std::size_t mid = (lo + hi) / 2;
+    if (links_[mid].import_begin <= k)
+      lo = mid;
+    else
+      hi = mid;
+  }
+  return lo;
+}
+
+std::vector<core::Exchange::IncomingShare> HaloExchange::plan_pair_results(
+    const std::vector<std::pair<std::uint32_t, std::int64_t>>& outgoing) {
+  // Tell each exporting rank, for every result we will send it, which of its exports it acts on (the position in
+  // its export list) and the partner id; it answers nothing, it just learns what to expect.
+  std::vector<std::size_t> counts(links_.size(), 0);
+  for (auto& link : links_) link.results_out.clear();
+  for (std::uint32_t e = 0; e < outgoing.size(); ++e) {
+    const std::size_t q = link_of_ghost(outgoing[e].first);
+    if (links_[q].rank == rank_) throw std::logic_error("pair result for a local ghost sent as remote");
+    links_[q].results_out.push_back(e);
+  }
+  // First the counts (one double per link), then the records.
+  for (std::size_t q = 0; q < links_.size(); ++q)
+    send_buffer_[q].assign(1, static_cast<double>(links_[q].results_out.size()));
+  exchange_sized(std::vector<std::size_t>(links_.size(), 1), kTagPlan);
+  std::vector<std::size_t> incoming(links_.size());
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    links_[q].results_in = links_[q].rank == rank_ ? 0 : static_cast<std::size_t>(recv_buffer_[q][0]);
+    incoming[q] = 2 * links_[q].results_in;
+    send_buffer_[q].clear();
+    for (const std::uint32_t e : links_[q].results_out) {
+      send_buffer_[q].push_back(static_cast<double>(outgoing[e].first - links_[q].import_begin));
+      send_buffer_[q].push_back(static_cast<double>(outgoing[e].second));
+    }
+    if (links_[q].rank == rank_) send_buffer_[q].clear();
+  }
+  exchange_sized(incoming, kTagPlan);
+  std::vector<IncomingShare> shares;
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;
+    for (std::size_t m = 0; m < links_[q].results_in; ++m) {
+      const auto export_position = static_cast<std::size_t>(recv_buffer_[q][2 * m]);
+      shares.push_back(
+          {links_[q].export_index.at(export_position), static_cast<std::int64_t>(recv_buffer_[q][2 * m + 1])});
+    }
+  }
+  return shares;
+}
+
+void HaloExchange::exchange_pair_results(const std::vector<Vec3>& out_force, const std::vector<Vec3>& out_arm,
+                                         Vec3* in_force, Vec3* in_arm) {
+  std::vector<std::size_t> incoming(links_.size());
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    auto& b = send_buffer_[q];
+    b.clear();
+    for (const std::uint32_t e : links_[q].results_out) {
+      put(b, out_force[e]);
+      put(b, out_arm[e]);
+    }
+    incoming[q] = 6 * links_[q].results_in;
+  }
+  exchange_sized(incoming, kTagResults);
+  std::size_t m = 0;
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;
+    for (std::size_t k = 0; k < links_[q].results_in; ++k, ++m) {
+      in_force[m] = get(recv_buffer_[q].data() + 6 * k);
+      in_arm[m] = get(recv_buffer_[q].data() + 6 * k + 3);
     }
   }
 }

@@ -46,6 +46,11 @@ class HaloExchange final : public core::Exchange {
   std::size_t ghost_count() const override { return ghost_source_.size(); }
   std::int64_t ghost_source(std::size_t k) const override { return ghost_source_[k]; }
 
+  std::vector<IncomingShare> plan_pair_results(
+      const std::vector<std::pair<std::uint32_t, std::int64_t>>& outgoing) override;
+  void exchange_pair_results(const std::vector<core::Vec3>& out_force, const std::vector<core::Vec3>& out_arm,
+                             core::Vec3* in_force, core::Vec3* in_arm) override;
+
   /// Bytes and messages sent per forward exchange (for the scaling benchmarks).
   std::size_t forward_bytes() const;
   std::size_t forward_messages() const;
@@ -56,8 +61,13 @@ class HaloExchange final : public core::Exchange {
     std::vector<std::uint32_t> export_index;  // local sources sent to it
     std::vector<core::Int3> export_image;
     std::size_t import_begin = 0, import_count = 0;  // its ghosts in our ghost range
+    std::vector<std::uint32_t> results_out;          // outgoing pair results to it (indices into `outgoing`)
+    std::size_t results_in = 0;                      // pair results it sends us each step
   };
   void exchange_buffers(std::size_t doubles_per_export, std::size_t doubles_per_import, bool reverse_direction);
+  /// One message each way per remote link: send_buffer_[q] out, recv_buffer_[q] (resized to incoming[q]) in.
+  void exchange_sized(const std::vector<std::size_t>& incoming, int tag);
+  std::size_t link_of_ghost(std::size_t k) const;
 
   MPI_Comm comm_;
   int rank_ = 0;

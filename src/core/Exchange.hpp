@@ -52,6 +52,21 @@ class Exchange {
   /// Local index of the owned particle that ghost `k` (store index n_owned + k) images, or −1 when its source lives
   /// on another rank.
   virtual std::int64_t ghost_source(std::size_t k) const = 0;
+
+  /// Deterministic summation across ranks. A pair result computed here whose partner is a ghost of a remote
+  /// particle must reach that particle's owner. `outgoing[e]` = (ghost index k, id of the row particle) for the
+  /// e-th such result. Returns, for every result this rank will receive each step (in receive order), the local
+  /// owned index it acts on and the id of its partner. Called at every rebuild, after build_halo. Collective.
+  struct IncomingShare {
+    std::uint32_t owned_index;
+    std::int64_t partner_id;
+  };
+  virtual std::vector<IncomingShare> plan_pair_results(
+      const std::vector<std::pair<std::uint32_t, std::int64_t>>& outgoing) = 0;
+  /// Sends the results (force on the row particle, torque arm), in `outgoing` order, and receives the incoming ones
+  /// in the order plan_pair_results returned. Collective.
+  virtual void exchange_pair_results(const std::vector<Vec3>& out_force, const std::vector<Vec3>& out_arm,
+                                     Vec3* in_force, Vec3* in_arm) = 0;
 };
 
 }  // namespace rheodem::core

@@ -144,8 +144,8 @@ void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, con
   history.resize(list.size());
   if (variant.deterministic) {
     if (!results) throw std::invalid_argument("the deterministic pair kernel needs a PairResults buffer");
-    results->force.resize(list.size());
-    results->arm.resize(list.size());
+    if (results->force.size() < list.size()) results->force.resize(list.size());
+    if (results->arm.size() < list.size()) results->arm.resize(list.size());
   }
   kKernels[index](store, list, history, params, tally, stats, results);
 }

@@ -107,25 +107,42 @@ constexpr std::uint32_t kPartnerBit = 0x80000000u;
 }
 
 void Simulation::build_gather_plan() {
-  // Every list entry k = (i, j) acts on i with +F_k and on j (or j's source, for a ghost) with −F_k. Ordering
-  // each particle's entries by the partner's id makes its force sum independent of memory order and rank count.
+  // Every list entry k = (i, j) acts on i with +F_k and on j with −F_k: directly when j is owned or a periodic
+  // image of an owned particle, through the owner's rank when j is a ghost of a remote particle (those results are
+  // appended after the list's, in the order the exchange delivers them). Ordering each particle's entries by the
+  // partner's id makes its force sum independent of memory order and of the decomposition.
   const std::size_t n = store_.n_owned();
   if (list_.size() >= kPartnerBit) throw std::length_error("neighbour list too long for the gather plan");
-  std::vector<std::uint32_t> target(list_.size());  // owned particle receiving the −F_k share
-  std::vector<std::uint32_t> count(n + 1, 0);
+  constexpr std::uint32_t kRemote = 0xffffffffu;
+  std::vector<std::uint32_t> target(list_.size());  // owned particle receiving the −F_k share, or kRemote
+  std::vector<std::pair<std::uint32_t, std::int64_t>> outgoing;
+  remote_entries_.clear();
   for (std::size_t i = 0; i < list_.rows(); ++i) {
     for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
       const std::uint32_t j = list_.neighbor(k);
       std::int64_t owner = j;
       if (j >= n) owner = exchange_.ghost_source(j - n);
       if (owner < 0) {
-        throw std::logic_error("deterministic summation across ranks needs the remote pair-result exchange");
+        target[k] = kRemote;
+        outgoing.push_back({static_cast<std::uint32_t>(j - n), store_.id[i]});
+        remote_entries_.push_back(k);
+      } else {
+        target[k] = static_cast<std::uint32_t>(owner);
       }
-      target[k] = static_cast<std::uint32_t>(owner);
-      ++count[i + 1];
-      ++count[target[k] + 1];
     }
   }
+  const auto incoming = exchange_.plan_pair_results(outgoing);
+  pair_results_.force.resize(list_.size() + incoming.size());
+  pair_results_.arm.resize(list_.size() + incoming.size());
+
+  std::vector<std::uint32_t> count(n + 1, 0);
+  for (std::size_t i = 0; i < list_.rows(); ++i) {
+    for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+      ++count[i + 1];
+      if (target[k] != kRemote) ++count[target[k] + 1];
+    }
+  }
+  for (const auto& share : incoming) ++count[share.owned_index + 1];
   gather_offsets_.assign(n + 1, 0);
   for (std::size_t p = 0; p < n; ++p) gather_offsets_[p + 1] = gather_offsets_[p] + count[p + 1];
   gather_entries_.resize(gather_offsets_[n]);
@@ -133,20 +150,25 @@ void Simulation::build_gather_plan() {
   std::vector<std::uint32_t> fill(gather_offsets_.begin(), gather_offsets_.end() - 1);
   for (std::size_t i = 0; i < list_.rows(); ++i) {
     for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
-      const std::uint32_t j = list_.neighbor(k);
-      partner[fill[i]] = store_.id[j];
+      partner[fill[i]] = store_.id[list_.neighbor(k)];
       gather_entries_[fill[i]++] = k;
+      if (target[k] == kRemote) continue;
       partner[fill[target[k]]] = store_.id[i];
       gather_entries_[fill[target[k]]++] = k | kPartnerBit;
     }
   }
-  std::vector<std::uint32_t> order;
+  for (std::size_t m = 0; m < incoming.size(); ++m) {
+    const std::uint32_t p = incoming[m].owned_index;
+    partner[fill[p]] = incoming[m].partner_id;
+    gather_entries_[fill[p]++] = static_cast<std::uint32_t>(list_.size() + m) | kPartnerBit;
+  }
+  std::vector<std::uint32_t> order, sorted;
   for (std::size_t p = 0; p < n; ++p) {
     const std::uint32_t b = gather_offsets_[p], e = gather_offsets_[p + 1];
     order.resize(e - b);
     for (std::uint32_t q = b; q < e; ++q) order[q - b] = q;
     std::sort(order.begin(), order.end(), [&](std::uint32_t x, std::uint32_t y) { return partner[x] < partner[y]; });
-    std::vector<std::uint32_t> sorted(order.size());
+    sorted.resize(order.size());
     for (std::size_t q = 0; q < order.size(); ++q) sorted[q] = gather_entries_[order[q]];
     std::copy(sorted.begin(), sorted.end(), gather_entries_.begin() + b);
   }
@@ -180,7 +202,18 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params) {
     compute_pair_forces(kernel_variant(params, tally), store_, list_, history_, params, tally ? &tally_ : nullptr,
                         force_stats_, &pair_results_);
     if (params.deterministic) {
-      gather_pair_results();  // every share is local: nothing to return to other ranks
+      if (exchange_.size() > 1) {
+        ScopedTimer comm_timer(timers_.comm);
+        remote_force_.resize(remote_entries_.size());
+        remote_arm_.resize(remote_entries_.size());
+        for (std::size_t e = 0; e < remote_entries_.size(); ++e) {
+          remote_force_[e] = pair_results_.force[remote_entries_[e]];
+          remote_arm_[e] = pair_results_.arm[remote_entries_[e]];
+        }
+        exchange_.exchange_pair_results(remote_force_, remote_arm_, pair_results_.force.data() + list_.size(),
+                                        pair_results_.arm.data() + list_.size());
+      }
+      gather_pair_results();  // shares of remote particles went to their owners instead of a reverse exchange
       return;
     }
   }

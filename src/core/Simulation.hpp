@@ -114,6 +114,8 @@ class Simulation {
   PairResults pair_results_;
   std::vector<std::uint32_t> gather_offsets_;
   std::vector<std::uint32_t> gather_entries_;
+  std::vector<std::uint32_t> remote_entries_;  // list entries whose partner's owner is another rank
+  std::vector<Vec3> remote_force_, remote_arm_;
   double reference_strain_ = 0.0;
   double r_max_ = 0.5;
   double gap_factor_ = 0.0;
