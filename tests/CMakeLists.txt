@@ -20,7 +20,8 @@ set(RHEODEM_TEST_ENV OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 O
 add_executable(rheodem_physics_tests test_main.cpp test_physics.cpp test_cli.cpp)
 target_link_libraries(rheodem_physics_tests PRIVATE rheodem::io rheodem::analysis Catch2::Catch2 rheodem_warnings)
 target_compile_definitions(rheodem_physics_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  RHEODEM_EXECUTABLE="$<TARGET_FILE:rheodem>" RHEODEM_TEST_WORKDIR="${CMAKE_CURRENT_BINARY_DIR}/work")
+  RHEODEM_EXECUTABLE="$<TARGET_FILE:rheodem>" RHEODEM_TEST_WORKDIR="${CMAKE_CURRENT_BINARY_DIR}/work"
+  RHEODEM_MPIEXEC="${MPIEXEC_EXECUTABLE}")
 add_dependencies(rheodem_physics_tests rheodem)
 catch_discover_tests(rheodem_physics_tests TEST_PREFIX "physics: " PROPERTIES LABELS physics ENVIRONMENT "${RHEODEM_TEST_ENV}")
 

@@ -30,11 +30,16 @@ inline std::filesystem::path work_dir(const std::string& name) {
   return dir;
 }
 
-/// Runs `rheodem <args>` with stdout and stderr captured into files under `dir`.
-inline RunResult run_rheodem(const std::string& args, const std::filesystem::path& dir) {
+/// Runs `rheodem <args>` (under `mpiexec -n ranks` when ranks > 0) with stdout and stderr captured under `dir`.
+inline RunResult run_rheodem(const std::string& args, const std::filesystem::path& dir, int ranks = 0) {
   const auto out = dir / "stdout.txt", err = dir / "stderr.txt";
+  std::string launcher;
+  // Open MPI refuses root and more ranks than cores unless told; the tests run as root on 2 cores.
+  if (ranks > 0)
+    launcher = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 " +
+               std::string(RHEODEM_MPIEXEC) + " -n " + std::to_string(ranks) + " ";
   const std::string cmd =
-      std::string("'") + RHEODEM_EXECUTABLE + "' " + args + " > '" + out.string() + "' 2> '" + err.string() + "'";
+      launcher + "'" + RHEODEM_EXECUTABLE + "' " + args + " > '" + out.string() + "' 2> '" + err.string() + "'";
   const int status = std::system(cmd.c_str());
   RunResult r;
   r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;

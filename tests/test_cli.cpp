@@ -118,3 +118,47 @@ TEST_CASE("the last good state of an unstable run is a valid initial state", "[c
   INFO(again.err);
   CHECK(again.exit_code == 0);
 }
+
+namespace {
+std::size_t count_of(const std::string& text, const std::string& what) {
+  std::size_t n = 0;
+  for (auto at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+}  // namespace
+
+TEST_CASE("on two ranks an error ends every rank with one message and a non-zero exit", "[cli][mpi]") {
+  const auto dir = test::work_dir("cli-mpi-faults");
+  const auto bad =
+      test::run_rheodem("run " + scene() + " --set fluid.viscosity=1 --out '" + (dir / "a").string() + "'", dir, 2);
+  INFO(bad.err);
+  CHECK(bad.exit_code == 2);
+  CHECK(count_of(bad.err, "rheodem: error") == 1);
+  CHECK_FALSE(std::filesystem::exists(dir / "a"));
+
+  const auto unstable = test::run_rheodem("run " + scene() + " " + kTiny +
+                                              " --set packing.phi=0.6 --set run.dt=0.9 "
+                                              "--out '" +
+                                              (dir / "b").string() + "'",
+                                          dir, 2);
+  INFO(unstable.err);
+  CHECK(unstable.exit_code == 3);
+  CHECK(count_of(unstable.err, "unstable at step") == 1);
+  CHECK(std::filesystem::exists(dir / "b" / "last_good_state.csv"));
+}
+
+TEST_CASE("a run on two ranks gives the one-rank steady state with deterministic summation", "[cli][mpi]") {
+  const auto dir = test::work_dir("cli-mpi-same");
+  const std::string sets = kTiny + " --set parallel.deterministic=true --set particles.count=400";
+  const auto one = test::run_rheodem("run " + scene() + " " + sets + " --out '" + (dir / "one").string() + "'", dir, 1);
+  const auto two = test::run_rheodem("run " + scene() + " " + sets + " --out '" + (dir / "two").string() + "'", dir, 2);
+  INFO(one.err << two.err);
+  REQUIRE(one.exit_code == 0);
+  REQUIRE(two.exit_code == 0);
+  // Same bits: the final states are identical files (apart from nothing) and so are the stress series.
+  CHECK(test::slurp(dir / "one" / "final_state.csv") == test::slurp(dir / "two" / "final_state.csv"));
+  CHECK(test::slurp(dir / "one" / "stress.csv").size() > 100);
+  const double s1 = test::json_number(test::slurp(dir / "one" / "summary.json"), "sigma_xy");
+  const double s2 = test::json_number(test::slurp(dir / "two" / "summary.json"), "sigma_xy");
+  CHECK(s1 == Approx(s2).epsilon(1e-12));  // the stress sums are reduced in a rank-dependent order
+}

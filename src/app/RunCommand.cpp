@@ -218,6 +218,17 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   report.neighbor_pairs_per_particle =
       static_cast<double>(exchange.sum_all(static_cast<std::int64_t>(sim.pair_count()))) / static_cast<double>(n_total);
   report.ranks = mpi.size();
+  {
+    const double owned = static_cast<double>(sim.store().n_owned());
+    const double work = sim.timers().neighbor + sim.timers().force;
+    double sums[5] = {owned, static_cast<double>(exchange.ghost_count()), static_cast<double>(exchange.forward_bytes()),
+                      static_cast<double>(exchange.forward_messages()), work};
+    exchange.sum_all(sums);
+    double maxima[3] = {owned, -owned, work};
+    exchange.max_all(maxima);
+    const double p = mpi.size();
+    report.parallel = {-maxima[1], maxima[0], sums[0] / p, sums[1] / p, sums[2], sums[3], maxima[2], sums[4] / p};
+  }
   report.kernel = kernel_name(params);
   try {
     report.steady = analysis::steady_state(sim.samples(), params.shear_rate, params.fluid.eta, n_total,

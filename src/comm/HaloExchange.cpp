@@ -198,8 +198,10 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
   ghost_image_.resize(n_ghost);
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
+    // Self-images read the records this rank packed for itself.
+    const std::vector<double>& records = link.rank == rank_ ? send_buffer_[q] : recv_buffer_[q];
     for (std::size_t k = 0; k < link.import_count; ++k) {
-      const double* p = recv_buffer_[q].data() + k * kStaticDoubles;
+      const double* p = records.data() + k * kStaticDoubles;
       const std::size_t gk = link.import_begin + k, g = n_owned + gk;
       const Int3 n{static_cast<std::int32_t>(p[4]), static_cast<std::int32_t>(p[5]), static_cast<std::int32_t>(p[6])};
       store.id[g] = static_cast<std::int64_t>(p[0]);
@@ -214,6 +216,8 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
       ghost_source_[gk] = link.rank == rank_ ? static_cast<std::int64_t>(link.export_index[k]) : -1;
     }
   }
+  for (std::size_t q = 0; q < links_.size(); ++q)
+    if (links_[q].rank == rank_) send_buffer_[q].clear();
 }
 
 void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_import, bool reverse_direction) {
@@ -226,10 +230,7 @@ void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_impo
     const Link& link = links_[q];
     const std::size_t incoming =
         reverse_direction ? link.export_index.size() * per_export : link.import_count * per_import;
-    if (link.rank == rank_) {
-      recv_buffer_[q] = send_buffer_[q];  // periodic self-images: exports and imports are the same list
-      continue;
-    }
+    if (link.rank == rank_) continue;  // periodic self-images never go through buffers
     recv_buffer_[q].resize(incoming);
     requests.emplace_back();
     MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming), MPI_DOUBLE, link.rank, tag, comm_, &requests.back());
@@ -246,6 +247,7 @@ void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_impo
 void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
   const std::size_t n_owned = store.n_owned();
   for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;  // periodic self-images: copied directly below, no buffers
     auto& b = send_buffer_[q];
     b.resize(links_[q].export_index.size() * kForwardDoubles);
     double* p = b.data();
@@ -257,6 +259,15 @@ void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
   exchange_buffers(kForwardDoubles, kForwardDoubles, false);
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
+    if (link.rank == rank_) {
+      for (std::size_t k = 0; k < link.import_count; ++k) {
+        const std::size_t gk = link.import_begin + k, g = n_owned + gk, src = link.export_index[k];
+        store.x[g] = store.x[src] + box.image_shift(ghost_image_[gk]);
+        store.v[g] = store.v[src] + box.image_velocity_shift(ghost_image_[gk]);
+        store.omega[g] = store.omega[src];
+      }
+      continue;
+    }
     for (std::size_t k = 0; k < link.import_count; ++k) {
       const double* p = recv_buffer_[q].data() + k * kForwardDoubles;
       const std::size_t gk = link.import_begin + k, g = n_owned + gk;
@@ -270,6 +281,7 @@ void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
 void HaloExchange::reverse(core::ParticleStore& store) {
   const std::size_t n_owned = store.n_owned();
   for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;
     auto& b = send_buffer_[q];
     b.resize(links_[q].import_count * kReverseDoubles);
     double* p = b.data();
@@ -282,6 +294,14 @@ void HaloExchange::reverse(core::ParticleStore& store) {
   exchange_buffers(kReverseDoubles, kReverseDoubles, true);
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
+    if (link.rank == rank_) {
+      for (std::size_t k = 0; k < link.import_count; ++k) {
+        const std::size_t g = n_owned + link.import_begin + k, src = link.export_index[k];
+        store.force[src] += store.force[g];
+        store.torque[src] += store.torque[g];
+      }
+      continue;
+    }
     for (std::size_t k = 0; k < link.export_index.size(); ++k) {
       const double* p = recv_buffer_[q].data() + k * kReverseDoubles;
       store.force[link.export_index[k]] += get(p);
@@ -294,10 +314,7 @@ void HaloExchange::exchange_sized(const std::vector<std::size_t>& incoming, int 
   std::vector<MPI_Request> requests;
   requests.reserve(2 * links_.size());
   for (std::size_t q = 0; q < links_.size(); ++q) {
-    if (links_[q].rank == rank_) {
-      recv_buffer_[q] = send_buffer_[q];
-      continue;
-    }
+    if (links_[q].rank == rank_) continue;  // nothing of this kind goes to a rank's own images
     recv_buffer_[q].resize(incoming[q]);
     requests.emplace_back();
     MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming[q]), MPI_DOUBLE, links_[q].rank, tag, comm_,

@@ -108,6 +108,15 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
   json.value("neighbor_rebuilds", r.rebuilds);
   json.value("neighbor_pairs_per_particle", r.neighbor_pairs_per_particle);
   json.value("ranks", static_cast<std::int64_t>(r.ranks));
+  json.begin_object("parallel")
+      .value("owned_min", r.parallel.owned_min)
+      .value("owned_max", r.parallel.owned_max)
+      .value("owned_mean", r.parallel.owned_mean)
+      .value("ghosts_mean", r.parallel.ghosts_mean)
+      .value("halo_bytes_per_step", r.parallel.halo_bytes_per_step)
+      .value("halo_messages_per_step", r.parallel.halo_messages_per_step)
+      .value("load_imbalance", r.parallel.work_mean > 0 ? r.parallel.work_max / r.parallel.work_mean : 1.0)
+      .end_object();
   json.value("kernel", r.kernel);
   json.value("version", "rheodem " RHEODEM_VERSION);
   json.value("scene_file", scene.source);

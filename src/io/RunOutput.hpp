@@ -29,6 +29,12 @@ struct RunReport {
   std::int64_t rebuilds = 0;
   double neighbor_pairs_per_particle = 0.0;  ///< half-list entries per particle at the end
   int ranks = 1;
+  /// Decomposition figures at the end of the run, over ranks.
+  struct Parallel {
+    double owned_min = 0, owned_max = 0, owned_mean = 0, ghosts_mean = 0;
+    double halo_bytes_per_step = 0, halo_messages_per_step = 0;  ///< forward exchange, summed over ranks
+    double work_max = 0, work_mean = 0;                          ///< neighbor + force seconds per rank
+  } parallel;
   std::string kernel;                           ///< which compiled pair-kernel variant ran
   std::optional<analysis::SteadyState> steady;  ///< absent when the run was too short to average
   std::string steady_error;                     ///< why `steady` is absent
