@@ -40,10 +40,18 @@ target_include_directories(rheodem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem_core PRIVATE rheodem_warnings)
 add_library(rheodem::core ALIAS rheodem_core)
 
+# METIS: Debian's libmetis-dev ships no CMake config or .pc file, only the header and the library.
+find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
+find_library(METIS_LIBRARY metis REQUIRED)
+add_library(METIS::METIS UNKNOWN IMPORTED)
+set_target_properties(METIS::METIS PROPERTIES IMPORTED_LOCATION "${METIS_LIBRARY}"
+                                              INTERFACE_INCLUDE_DIRECTORIES "${METIS_INCLUDE_DIR}")
+
 add_library(rheodem_comm STATIC
   src/comm/MpiContext.cpp
-  src/comm/HaloExchange.cpp)
-target_link_libraries(rheodem_comm PUBLIC rheodem::core MPI::MPI_CXX PRIVATE rheodem_warnings)
+  src/comm/HaloExchange.cpp
+  src/comm/partition_metis.cpp)
+target_link_libraries(rheodem_comm PUBLIC rheodem::core MPI::MPI_CXX PRIVATE rheodem_warnings METIS::METIS)
 add_library(rheodem::comm ALIAS rheodem_comm)
 
 add_library(rheodem_analysis STATIC

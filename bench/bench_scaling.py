@@ -21,7 +21,10 @@ import tempfile
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1")
+           OMPI_MCA_rmaps_base_oversubscribe="1",
+           # as scripts/mpirun.sh: CMA single-copy transfers are slow on the development VMs
+           OMPI_MCA_btl_vader_single_copy_mechanism=os.environ.get("OMPI_MCA_btl_vader_single_copy_mechanism",
+                                                                   "none"))
 
 
 def rheodem(args, ranks, scene, sets, out):

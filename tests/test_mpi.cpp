@@ -56,7 +56,8 @@ struct Comparison {
 
 /// Runs `steps` steps on MPI_COMM_SELF and on MPI_COMM_WORLD from the same state; returns the largest differences.
 Comparison compare_runs(const core::SimulationParams& p, const core::Box& box,
-                        const std::vector<core::ParticleState>& start, int steps, std::int64_t* flips) {
+                        const std::vector<core::ParticleState>& start, int steps, std::int64_t* flips,
+                        comm::DecompositionOptions decomposition = {}, int* repartitions = nullptr) {
   std::vector<core::ParticleState> reference;
   core::Box final_box = box;
   {
@@ -67,7 +68,7 @@ Comparison compare_runs(const core::SimulationParams& p, const core::Box& box,
     final_box = serial.box();
     *flips = serial.box().flip_count();
   }
-  comm::HaloExchange world(MPI_COMM_WORLD);
+  comm::HaloExchange world(MPI_COMM_WORLD, decomposition);
   std::vector<core::ParticleState> mine;
   for (const auto& q : start)
     if (world.owns(q.position, box)) mine.push_back(q);
@@ -75,6 +76,7 @@ Comparison compare_runs(const core::SimulationParams& p, const core::Box& box,
   REQUIRE(world.sum_all(n_mine) == static_cast<std::int64_t>(start.size()));
   core::Simulation parallel(p, box, mine, world);
   for (int k = 0; k < steps; ++k) parallel.step();
+  if (repartitions) *repartitions = world.repartitions();
   const auto gathered = comm::gather_particles(MPI_COMM_WORLD, parallel.owned_state());
   Comparison c;
   if (world_rank() == 0) {
@@ -175,4 +177,30 @@ TEST_CASE("deterministic summation: the same bits on any number of ranks over 20
     CHECK(c.velocity == 0.0);
     CHECK(c.omega == 0.0);
   }
+}
+
+TEST_CASE("METIS decomposition, re-partitioned at every rebuild: the same bits as one rank", "[mpi][metis]") {
+  core::SimulationParams p;
+  p.fluid.eta = 0.002;
+  p.shear_rate = 0.02;
+  p.dt = 0.02;
+  p.skin = 0.05;
+  p.deterministic = true;
+  Vec3 lengths;
+  const auto start = make_state(500, 0.56, 41, core::Box({1, 1, 1}, p.shear_rate), 0.002, &lengths);
+  const core::Box box(lengths, p.shear_rate, 0.0);
+  comm::DecompositionOptions metis;
+  metis.kind = comm::DecompositionOptions::Kind::Metis;
+  metis.rebalance_every = 1;
+  metis.rebalance_threshold = 1.0;  // any imbalance at all: re-partition (and migrate) at every rebuild
+  std::int64_t flips = 0;
+  int repartitions = 0;
+  const Comparison c = compare_runs(p, box, start, 2000, &flips, metis, &repartitions);
+  int size = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  INFO("max |dx| " << c.position << ", repartitions " << repartitions);
+  CHECK(flips == 1);
+  if (size > 1) CHECK(repartitions > 5);
+  CHECK(c.position == 0.0);
+  CHECK(c.velocity == 0.0);
 }

@@ -131,7 +131,12 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   const std::string out_dir =
       options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
 
-  comm::HaloExchange exchange(mpi.comm());
+  comm::DecompositionOptions decomposition;
+  decomposition.kind = scene.decomposition == "metis" ? comm::DecompositionOptions::Kind::Metis
+                                                      : comm::DecompositionOptions::Kind::Cartesian;
+  decomposition.rebalance_every = static_cast<int>(scene.rebalance_every);
+  decomposition.rebalance_threshold = scene.rebalance_threshold;
+  comm::HaloExchange exchange(mpi.comm(), decomposition);
   // Every rank made the same initial state; each keeps the particles in its region.
   std::vector<core::ParticleState> mine;
   for (const auto& p : init.particles)

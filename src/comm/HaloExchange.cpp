@@ -1,5 +1,7 @@
 #include "comm/HaloExchange.hpp"
 
+#include "comm/CellDecomposition.hpp"
+
 #include <algorithm>
 #include <sstream>
 #include <stdexcept>
@@ -26,12 +28,34 @@ Vec3 get(const double* p) {
 }
 }  // namespace
 
-HaloExchange::HaloExchange(MPI_Comm comm) : comm_(comm) {
+HaloExchange::HaloExchange(MPI_Comm comm, DecompositionOptions options) : comm_(comm), options_(options) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
   int dims[3] = {0, 0, 0};
   MPI_Dims_create(size_, 3, dims);
   decomposition_ = std::make_unique<CartesianDecomposition>(std::array<int, 3>{dims[0], dims[1], dims[2]});
+}
+
+void HaloExchange::repartition(const core::ParticleStore& store, const core::Box& box) {
+  // Cells of fractional space weighted by the particles they hold now (summed over ranks); every rank computes the
+  // same METIS partition from the same weights.
+  const Vec3 spacing = box.face_spacing();
+  std::array<int, 3> cells{};
+  for (int a = 0; a < 3; ++a)
+    cells[static_cast<std::size_t>(a)] = std::max(1, static_cast<int>(spacing[a] / options_.cell_width));
+  const CellDecomposition grid(cells, std::vector<int>(static_cast<std::size_t>(cells[0]) * cells[1] * cells[2], 0));
+  std::vector<std::int64_t> weight(grid.rank_of_cell().size(), 0);
+  for (std::size_t i = 0; i < store.n_owned(); ++i) {
+    const Vec3 s = box.to_fractional(store.x[i]);
+    int c[3];
+    for (int a = 0; a < 3; ++a)
+      c[a] = std::clamp(static_cast<int>(s[a] * cells[static_cast<std::size_t>(a)]), 0,
+                        cells[static_cast<std::size_t>(a)] - 1);
+    ++weight[static_cast<std::size_t>((c[2] * cells[1] + c[1]) * cells[0] + c[0])];
+  }
+  MPI_Allreduce(MPI_IN_PLACE, weight.data(), static_cast<int>(weight.size()), MPI_INT64_T, MPI_SUM, comm_);
+  decomposition_ = std::make_unique<CellDecomposition>(cells, partition_cells_metis(cells, weight, size_));
+  ++repartitions_;
 }
 
 bool HaloExchange::owns(const Vec3& x, const core::Box& box) const {
@@ -44,6 +68,17 @@ void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box, cor
   const std::size_t n = store.n_owned();
   for (std::size_t i = 0; i < n; ++i) store.image[i] = store.image[i] + box.wrap(store.x[i], store.v[i]);
   if (size_ == 1) return;
+  if (options_.kind == DecompositionOptions::Kind::Metis) {
+    if (repartitions_ == 0) {
+      repartition(store, box);
+    } else if (++rebuilds_since_check_ >= options_.rebalance_every) {
+      rebuilds_since_check_ = 0;
+      double load[2] = {static_cast<double>(n), static_cast<double>(n)};
+      MPI_Allreduce(MPI_IN_PLACE, &load[0], 1, MPI_DOUBLE, MPI_MAX, comm_);
+      MPI_Allreduce(MPI_IN_PLACE, &load[1], 1, MPI_DOUBLE, MPI_SUM, comm_);
+      if (load[0] > options_.rebalance_threshold * load[1] / size_) repartition(store, box);
+    }
+  }
 
   std::vector<int> destination(n);
   std::unordered_map<std::int64_t, int> leaving;  // id -> new owner

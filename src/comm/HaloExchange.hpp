@@ -23,10 +23,19 @@
 
 namespace rheodem::comm {
 
+struct DecompositionOptions {
+  enum class Kind { Cartesian, Metis } kind = Kind::Cartesian;
+  int rebalance_every = 50;          ///< METIS: rebuilds between load checks
+  double rebalance_threshold = 1.1;  ///< METIS: re-partition when max/mean owned particles exceeds this
+  double cell_width = 2.0;           ///< METIS: cells of the partitioned graph, in d (perpendicular width)
+};
+
 class HaloExchange final : public core::Exchange {
  public:
-  /// Cartesian decomposition over the ranks of `comm` (MPI_Dims_create).
-  explicit HaloExchange(MPI_Comm comm);
+  /// Cartesian grid of ranks (MPI_Dims_create) by default; with Kind::Metis the cells of fractional space are
+  /// partitioned by METIS at the first migration and again whenever the load check finds an imbalance.
+  explicit HaloExchange(MPI_Comm comm, DecompositionOptions options = {});
+  int repartitions() const { return repartitions_; }
 
   int rank() const override { return rank_; }
   int size() const override { return size_; }
@@ -69,7 +78,12 @@ class HaloExchange final : public core::Exchange {
   void exchange_sized(const std::vector<std::size_t>& incoming, int tag);
   std::size_t link_of_ghost(std::size_t k) const;
 
+  void repartition(const core::ParticleStore& store, const core::Box& box);
+
   MPI_Comm comm_;
+  DecompositionOptions options_;
+  int rebuilds_since_check_ = 0;
+  int repartitions_ = 0;
   int rank_ = 0;
   int size_ = 1;
   std::unique_ptr<Decomposition> decomposition_;

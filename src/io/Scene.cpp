@@ -167,6 +167,23 @@ const std::vector<KeySpec>& key_table() {
       {"parallel.deterministic", Kind::Boolean, "false",
        "sum pair forces in partner-id order: trajectories independent of memory order and rank count",
        [](Scene& s, const Value& v) { s.deterministic = v.b; }},
+      {"parallel.decomposition", Kind::String, "\"cartesian\"",
+       "how the box is split over ranks: \"cartesian\" (grid of ranks) or \"metis\" (METIS over cells)",
+       [](Scene& s, const Value& v) {
+         if (v.s != "cartesian" && v.s != "metis") out_of_range("must be \"cartesian\" or \"metis\"");
+         s.decomposition = v.s;
+       }},
+      {"parallel.rebalance_every", Kind::Integer, "50", "metis: neighbour-list rebuilds between load checks, >= 1",
+       [](Scene& s, const Value& v) {
+         if (v.i < 1) out_of_range("must be >= 1");
+         s.rebalance_every = v.i;
+       }},
+      {"parallel.rebalance_threshold", Kind::Float, "1.1",
+       "metis: re-partition when max/mean particles per rank exceeds this, >= 1",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 1.0)) out_of_range("must be >= 1");
+         s.rebalance_threshold = v.f;
+       }},
       {"run.progress_seconds", Kind::Float, "5", "seconds between progress lines (0: none), >= 0",
        [](Scene& s, const Value& v) {
          if (!(v.f >= 0.0)) out_of_range("must be >= 0");

@@ -58,6 +58,9 @@ struct Scene {
   double progress_seconds = 5.0;
   // [parallel]
   bool deterministic = false;
+  std::string decomposition = "cartesian";  ///< "cartesian" or "metis"
+  std::int64_t rebalance_every = 50;
+  double rebalance_threshold = 1.1;
 
   /// The engine parameters, with dt filled in (automatic when not given) from the smallest diameter d_min.
   core::SimulationParams simulation_params(double d_min) const;
