@@ -280,21 +280,16 @@ void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_impo
 }
 
 void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
+  begin_forward(store, box);
+  end_forward(store, box);
+}
+
+void HaloExchange::begin_forward(core::ParticleStore& store, const core::Box& box) {
   const std::size_t n_owned = store.n_owned();
-  for (std::size_t q = 0; q < links_.size(); ++q) {
-    if (links_[q].rank == rank_) continue;  // periodic self-images: copied directly below, no buffers
-    auto& b = send_buffer_[q];
-    b.resize(links_[q].export_index.size() * kForwardDoubles);
-    double* p = b.data();
-    for (const std::uint32_t i : links_[q].export_index) {
-      const Vec3 fields[3] = {store.x[i], store.v[i], store.omega[i]};
-      for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
-    }
-  }
-  exchange_buffers(kForwardDoubles, kForwardDoubles, false);
+  pending_.clear();
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
-    if (link.rank == rank_) {
+    if (link.rank == rank_) {  // periodic self-images: direct copies, no buffers
       for (std::size_t k = 0; k < link.import_count; ++k) {
         const std::size_t gk = link.import_begin + k, g = n_owned + gk, src = link.export_index[k];
         store.x[g] = store.x[src] + box.image_shift(ghost_image_[gk]);
@@ -303,6 +298,38 @@ void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
       }
       continue;
     }
+    recv_buffer_[q].resize(link.import_count * kForwardDoubles);
+    pending_.emplace_back();
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_DOUBLE, link.rank, kTagForward,
+              comm_, &pending_.back());
+  }
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    if (links_[q].rank == rank_) continue;
+    auto& b = send_buffer_[q];
+    b.resize(links_[q].export_index.size() * kForwardDoubles);
+    double* p = b.data();
+    for (const std::uint32_t i : links_[q].export_index) {
+      const Vec3 fields[3] = {store.x[i], store.v[i], store.omega[i]};
+      for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
+    }
+    pending_.emplace_back();
+    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_DOUBLE, links_[q].rank, kTagForward, comm_, &pending_.back());
+  }
+}
+
+void HaloExchange::progress() {
+  if (pending_.empty()) return;
+  int done = 0;
+  MPI_Testall(static_cast<int>(pending_.size()), pending_.data(), &done, MPI_STATUSES_IGNORE);
+}
+
+void HaloExchange::end_forward(core::ParticleStore& store, const core::Box& box) {
+  MPI_Waitall(static_cast<int>(pending_.size()), pending_.data(), MPI_STATUSES_IGNORE);
+  pending_.clear();
+  const std::size_t n_owned = store.n_owned();
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    if (link.rank == rank_) continue;
     for (std::size_t k = 0; k < link.import_count; ++k) {
       const double* p = recv_buffer_[q].data() + k * kForwardDoubles;
       const std::size_t gk = link.import_begin + k, g = n_owned + gk;

@@ -45,6 +45,9 @@ class HaloExchange final : public core::Exchange {
   bool owns(const core::Vec3& x, const core::Box& box) const override;
   void build_halo(core::ParticleStore& store, const core::Box& box, double margin) override;
   void forward(core::ParticleStore& store, const core::Box& box) override;
+  void begin_forward(core::ParticleStore& store, const core::Box& box) override;
+  void end_forward(core::ParticleStore& store, const core::Box& box) override;
+  void progress() override;
   void reverse(core::ParticleStore& store) override;
 
   double max_all(double value) override;
@@ -90,6 +93,7 @@ class HaloExchange final : public core::Exchange {
   std::vector<Link> links_;
   std::vector<std::int64_t> ghost_source_;  // local source index, or −1 when the source is on another rank
   std::vector<core::Int3> ghost_image_;
+  std::vector<MPI_Request> pending_;  // a forward exchange in flight
   // message buffers, reused: per link, outgoing and incoming
   std::vector<std::vector<double>> send_buffer_, recv_buffer_;
 };

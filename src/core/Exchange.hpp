@@ -38,6 +38,13 @@ class Exchange {
   /// (for y images) by the Lees–Edwards velocity ±γ̇ Ly.
   virtual void forward(ParticleStore& store, const Box& box) = 0;
 
+  /// forward() in two halves, so that pairs without ghost partners can be computed while the ghosts travel:
+  /// begin posts the messages (and fills periodic self-images), end waits and fills the remote ghosts;
+  /// progress lets messages in flight advance.
+  virtual void begin_forward(ParticleStore& store, const Box& box) = 0;
+  virtual void end_forward(ParticleStore& store, const Box& box) = 0;
+  virtual void progress() = 0;
+
   /// Reverse exchange: adds ghost forces and torques into their sources (Newton's third law across images/ranks).
   virtual void reverse(ParticleStore& store) = 0;
 

@@ -12,7 +12,8 @@ namespace {
 
 template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally, bool Deterministic>
 void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec3>& history,
-                 const SimulationParams& params, PairTally* tally, PairForceStats& stats, PairResults* results) {
+                 const SimulationParams& params, PairTally* tally, PairForceStats& stats, PairResults* results,
+                 PairRange range, ProgressHook progress, void* progress_context) {
   const std::size_t n_owned = store.n_owned();
   const Vec3* __restrict x = store.x.data();
   const Vec3* __restrict v = store.v.data();
@@ -36,10 +37,13 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
   PairTally local;
 
   for (std::size_t i = 0; i < n_owned; ++i) {
+    if (progress && (i & 255) == 0) progress(progress_context);
     const Vec3 xi = x[i];
     const double ri = radius[i];
     Vec3 fi{}, ti{};
-    for (std::uint32_t k = list.begin(i); k < list.end(i); ++k) {
+    const std::uint32_t k_begin = range == PairRange::Boundary ? list.ghost_begin(i) : list.begin(i);
+    const std::uint32_t k_end = range == PairRange::Interior ? list.ghost_begin(i) : list.end(i);
+    for (std::uint32_t k = k_begin; k < k_end; ++k) {
       const std::uint32_t j = nbr[k];
       const Vec3 r_ij = xi - x[j];
       const double dist2 = norm2(r_ij);
@@ -118,7 +122,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
 }
 
 using KernelFn = void (*)(ParticleStore&, const NeighborList&, std::vector<Vec3>&, const SimulationParams&, PairTally*,
-                          PairForceStats&, PairResults*);
+                          PairForceStats&, PairResults*, PairRange, ProgressHook, void*);
 
 template <std::size_t Index>
 constexpr KernelFn kernel_at() {
@@ -136,7 +140,8 @@ constexpr auto kKernels = make_table(std::make_index_sequence<32>{});
 
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats, PairResults* results) {
+                         PairForceStats& stats, PairResults* results, PairRange range, ProgressHook progress,
+                         void* progress_context) {
   // Tangential lubrication only exists with lubrication; the table index collapses the impossible combination.
   const std::size_t index =
       (variant.lubrication ? 8u : 0u) | (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
@@ -147,7 +152,7 @@ void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, con
     if (results->force.size() < list.size()) results->force.resize(list.size());
     if (results->arm.size() < list.size()) results->arm.resize(list.size());
   }
-  kKernels[index](store, list, history, params, tally, stats, results);
+  kKernels[index](store, list, history, params, tally, stats, results, range, progress, progress_context);
 }
 
 }  // namespace rheodem::core

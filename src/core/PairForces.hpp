@@ -57,8 +57,16 @@ struct PairResults {
 /// variant.deterministic, writes them per list entry into `results` and leaves the store alone.
 /// `history` holds u^t per list entry; entries of pairs not in contact are set to zero (the history is erased when
 /// the contact opens). `tally` may be null when variant.tally is false, `results` when not deterministic.
+/// Which entries of each row: all, those with owned partners (computable before the ghosts arrive), or those with
+/// ghost partners.
+enum class PairRange { All, Interior, Boundary };
+
+/// Called every few hundred rows, so that communication in flight can make progress while pairs are computed.
+using ProgressHook = void (*)(void* context);
+
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats, PairResults* results = nullptr);
+                         PairForceStats& stats, PairResults* results = nullptr, PairRange range = PairRange::All,
+                         ProgressHook progress = nullptr, void* progress_context = nullptr);
 
 }  // namespace rheodem::core

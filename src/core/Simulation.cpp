@@ -193,14 +193,33 @@ void Simulation::gather_pair_results() {
   }
 }
 
-void Simulation::compute_forces(bool tally, const SimulationParams& params) {
+void Simulation::compute_forces(bool tally, const SimulationParams& params, bool overlap_halo) {
+  double waited = 0.0;  // time in end_forward, inside the force phase: booked as comm
   {
     ScopedTimer timer(timers_.force);
     std::fill(store_.force.begin(), store_.force.end(), Vec3{});
     std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
     if (tally) tally_ = PairTally{};
-    compute_pair_forces(kernel_variant(params, tally), store_, list_, history_, params, tally ? &tally_ : nullptr,
-                        force_stats_, &pair_results_);
+    const KernelVariant variant = kernel_variant(params, tally);
+    PairTally* tally_out = tally ? &tally_ : nullptr;
+    if (overlap_halo) {
+      // Pairs with owned partners while the ghosts travel, then the rest.
+      PairForceStats interior;
+      auto progress = [](void* exchange) { static_cast<Exchange*>(exchange)->progress(); };
+      compute_pair_forces(variant, store_, list_, history_, params, tally_out, interior, &pair_results_,
+                          PairRange::Interior, progress, &exchange_);
+      {
+        ScopedTimer comm_timer(waited);
+        exchange_.end_forward(store_, box_);
+      }
+      compute_pair_forces(variant, store_, list_, history_, params, tally_out, force_stats_, &pair_results_,
+                          PairRange::Boundary);
+      if (interior.max_overlap_fraction > force_stats_.max_overlap_fraction ||
+          std::isnan(interior.max_overlap_fraction))
+        force_stats_ = interior;
+    } else {
+      compute_pair_forces(variant, store_, list_, history_, params, tally_out, force_stats_, &pair_results_);
+    }
     if (params.deterministic) {
       if (exchange_.size() > 1) {
         ScopedTimer comm_timer(timers_.comm);
@@ -214,9 +233,11 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params) {
                                         pair_results_.arm.data() + list_.size());
       }
       gather_pair_results();  // shares of remote particles went to their owners instead of a reverse exchange
-      return;
     }
   }
+  timers_.force -= waited;
+  timers_.comm += waited;
+  if (params.deterministic) return;
   ScopedTimer timer(timers_.comm);
   exchange_.reverse(store_);
 }
@@ -301,12 +322,14 @@ void Simulation::step() {
   }
   if (rebuilding) {
     rebuild();
+    compute_forces(sampling, params_);
   } else {
-    ScopedTimer timer(timers_.comm);
-    exchange_.forward(store_, box_);
+    {
+      ScopedTimer timer(timers_.comm);
+      exchange_.begin_forward(store_, box_);
+    }
+    compute_forces(sampling, params_, true);
   }
-
-  compute_forces(sampling, params_);
 
   {
     ScopedTimer timer(timers_.integrate);

@@ -93,7 +93,9 @@ class Simulation {
 
  private:
   void rebuild();
-  void compute_forces(bool tally, const SimulationParams& params);
+  /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
+  /// the pairs without ghost partners.
+  void compute_forces(bool tally, const SimulationParams& params, bool overlap_halo = false);
   void build_gather_plan();
   void gather_pair_results();
   void snapshot_good_state();
