@@ -87,10 +87,12 @@ void NeighborList::build(const ParticleStore& store, const Box& box, double gap_
   }
   offsets_[n_owned_] = static_cast<std::uint32_t>(neighbors_.size());
   ghost_begin_.resize(n_owned_);
+  boundary_rows_.clear();
   for (std::size_t i = 0; i < n_owned_; ++i) {
     const auto first = std::lower_bound(neighbors_.begin() + offsets_[i], neighbors_.begin() + offsets_[i + 1],
                                         static_cast<std::uint32_t>(n_owned_));
     ghost_begin_[i] = static_cast<std::uint32_t>(first - neighbors_.begin());
+    if (ghost_begin_[i] < offsets_[i + 1]) boundary_rows_.push_back(static_cast<std::uint32_t>(i));
   }
 }
 

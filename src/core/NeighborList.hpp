@@ -35,6 +35,8 @@ class NeighborList {
   std::uint32_t neighbor(std::size_t k) const { return neighbors_[k]; }
   /// First entry of row i whose partner is a ghost (rows are sorted: owned partners first).
   std::uint32_t ghost_begin(std::size_t i) const { return ghost_begin_[i]; }
+  /// Rows with at least one ghost partner, ascending.
+  const std::vector<std::uint32_t>& boundary_rows() const { return boundary_rows_; }
   const std::vector<std::uint32_t>& neighbors() const { return neighbors_; }
 
   /// Owned particles ordered by bins of about `cell` in perpendicular width (z, then y, then x), so that particles
@@ -45,6 +47,7 @@ class NeighborList {
   std::vector<std::uint32_t> offsets_;
   std::vector<std::uint32_t> neighbors_;
   std::vector<std::uint32_t> ghost_begin_;
+  std::vector<std::uint32_t> boundary_rows_;
   // cell list scratch, kept to avoid reallocation
   std::vector<std::uint32_t> cell_of_;
   std::vector<std::uint32_t> cell_start_;

@@ -1,4 +1,4 @@
-// Explicit instantiation unit of the pair kernel: the 32 variants are compiled here once.
+// Explicit instantiation unit of the pair kernel: the 64 variants are compiled here once.
 #include "core/PairForces.hpp"
 
 #include <array>
@@ -10,7 +10,7 @@ namespace rheodem::core {
 
 namespace {
 
-template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally, bool Deterministic>
+template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally, bool Deterministic, bool Split>
 void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec3>& history,
                  const SimulationParams& params, PairTally* tally, PairForceStats& stats, PairResults* results,
                  PairRange range, ProgressHook progress, void* progress_context) {
@@ -36,13 +36,20 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
   std::uint32_t worst_i = 0, worst_j = 0;
   PairTally local;
 
-  for (std::size_t i = 0; i < n_owned; ++i) {
-    if (progress && (i & 255) == 0) progress(progress_context);
+  // Rows to visit: every owned particle, or (boundary pass) only those with ghost partners.
+  // (Split is the interior/boundary form; the whole-list form keeps the plain loop.)
+  const bool boundary = Split && range == PairRange::Boundary;
+  const std::size_t n_rows = boundary ? list.boundary_rows().size() : n_owned;
+  for (std::size_t row = 0; row < n_rows; ++row) {
+    const std::size_t i = boundary ? list.boundary_rows()[row] : row;
+    if constexpr (Split) {
+      if (progress && (row & 255) == 0) progress(progress_context);
+    }
     const Vec3 xi = x[i];
     const double ri = radius[i];
     Vec3 fi{}, ti{};
-    const std::uint32_t k_begin = range == PairRange::Boundary ? list.ghost_begin(i) : list.begin(i);
-    const std::uint32_t k_end = range == PairRange::Interior ? list.ghost_begin(i) : list.end(i);
+    const std::uint32_t k_begin = Split && range == PairRange::Boundary ? list.ghost_begin(i) : list.begin(i);
+    const std::uint32_t k_end = Split && range == PairRange::Interior ? list.ghost_begin(i) : list.end(i);
     for (std::uint32_t k = k_begin; k < k_end; ++k) {
       const std::uint32_t j = nbr[k];
       const Vec3 r_ij = xi - x[j];
@@ -126,7 +133,8 @@ using KernelFn = void (*)(ParticleStore&, const NeighborList&, std::vector<Vec3>
 
 template <std::size_t Index>
 constexpr KernelFn kernel_at() {
-  return &pair_kernel<(Index & 8) != 0, (Index & 4) != 0, (Index & 2) != 0, (Index & 1) != 0, (Index & 16) != 0>;
+  return &pair_kernel<(Index & 8) != 0, (Index & 4) != 0, (Index & 2) != 0, (Index & 1) != 0, (Index & 16) != 0,
+                      (Index & 32) != 0>;
 }
 
 template <std::size_t... I>
@@ -134,7 +142,7 @@ constexpr std::array<KernelFn, sizeof...(I)> make_table(std::index_sequence<I...
   return {kernel_at<I>()...};
 }
 
-constexpr auto kKernels = make_table(std::make_index_sequence<32>{});
+constexpr auto kKernels = make_table(std::make_index_sequence<64>{});
 
 }  // namespace
 
@@ -143,9 +151,10 @@ void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, con
                          PairForceStats& stats, PairResults* results, PairRange range, ProgressHook progress,
                          void* progress_context) {
   // Tangential lubrication only exists with lubrication; the table index collapses the impossible combination.
-  const std::size_t index =
-      (variant.lubrication ? 8u : 0u) | (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
-      (variant.friction ? 2u : 0u) | (variant.tally ? 1u : 0u) | (variant.deterministic ? 16u : 0u);
+  const std::size_t index = (variant.lubrication ? 8u : 0u) |
+                            (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
+                            (variant.friction ? 2u : 0u) | (variant.tally ? 1u : 0u) |
+                            (variant.deterministic ? 16u : 0u) | (range != PairRange::All ? 32u : 0u);
   history.resize(list.size());
   if (variant.deterministic) {
     if (!results) throw std::invalid_argument("the deterministic pair kernel needs a PairResults buffer");

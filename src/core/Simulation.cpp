@@ -323,6 +323,12 @@ void Simulation::step() {
   if (rebuilding) {
     rebuild();
     compute_forces(sampling, params_);
+  } else if (exchange_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
+    {
+      ScopedTimer timer(timers_.comm);
+      exchange_.forward(store_, box_);
+    }
+    compute_forces(sampling, params_);
   } else {
     {
       ScopedTimer timer(timers_.comm);
