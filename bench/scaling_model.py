@@ -14,7 +14,8 @@ Measured on the development machine (bench/README.md):
   bytes: 9 doubles forward (x, v, omega), 6 back (f, tau) per ghost
 Assumed for an HPC interconnect (not measurable here): alpha = 2 us latency, o = 0.4 us per message with all
 sends posted at once, beta = 5 GB/s per rank, m = 26 messages per exchange.
-The 'with overlap' column assumes the exchange is hidden behind the interior pairs (not implemented yet):
+The 'with overlap' column assumes the exchange fully hidden behind the interior pairs (an upper bound: the code
+overlaps the forward exchange only):
   T = max(c n + t_g g, comm).
 """
 import argparse
