@@ -17,6 +17,19 @@ std::string scene() {
   quoted += '\'';
   return quoted;
 }
+/// The --set lines that continue a run from a state file written by rheodem (its first line gives box and strain).
+std::string continue_from(const std::filesystem::path& state_file) {
+  const std::string state = test::slurp(state_file);
+  const auto lx = state.find("lx=");
+  REQUIRE(lx != std::string::npos);
+  const double l = std::stod(state.substr(lx + 3));
+  const double strain = std::stod(state.substr(state.find("strain=") + 7));
+  std::ostringstream sets;
+  sets.precision(17);
+  sets << " --set initial.file='" << state_file.string() << "' --set box.lengths=[" << l << "," << l << "," << l
+       << "] --set box.strain=" << strain;
+  return sets.str();
+}
 }  // namespace
 
 TEST_CASE("bad input: a clear error naming the key, a non-zero exit, nothing written", "[cli]") {
@@ -69,17 +82,9 @@ TEST_CASE("summary.json has every key, and the final state runs again as an init
   CHECK_THAT(stress, Contains("step,time,strain"));
 
   // Continue from final_state.csv: box and strain from its comment line.
-  const std::string state = test::slurp(dir / "a" / "final_state.csv");
-  const auto lx = state.find("lx=");
-  REQUIRE(lx != std::string::npos);
-  const double l = std::stod(state.substr(lx + 3));
-  const double strain = std::stod(state.substr(state.find("strain=") + 7));
-  std::ostringstream sets;
-  sets.precision(17);
-  sets << " --set initial.file='" << (dir / "a" / "final_state.csv").string() << "' --set box.lengths=[" << l << ","
-       << l << "," << l << "] --set box.strain=" << strain;
-  const auto again =
-      test::run_rheodem("run " + scene() + " " + kTiny + sets.str() + " --out '" + (dir / "b").string() + "'", dir);
+  const auto again = test::run_rheodem("run " + scene() + " " + kTiny + continue_from(dir / "a" / "final_state.csv") +
+                                           " --out '" + (dir / "b").string() + "'",
+                                       dir);
   INFO(again.err);
   REQUIRE(again.exit_code == 0);
   CHECK(test::json_number(test::slurp(dir / "b" / "summary.json"), "N", false) == 200);
@@ -104,17 +109,10 @@ TEST_CASE("the last good state of an unstable run is a valid initial state", "[c
       "run " + scene() + " " + kTiny + " --set packing.phi=0.6 --set run.dt=0.9 --out '" + (dir / "out").string() + "'",
       dir);
   REQUIRE(r.exit_code == 3);
-  const std::string state = test::slurp(dir / "out" / "last_good_state.csv");
-  const auto lx = state.find("lx=");
-  REQUIRE(lx != std::string::npos);
-  const double l = std::stod(state.substr(lx + 3));
-  const double strain = std::stod(state.substr(state.find("strain=") + 7));
-  std::ostringstream sets;
-  sets.precision(17);
-  sets << " --set initial.file='" << (dir / "out" / "last_good_state.csv").string() << "' --set box.lengths=[" << l
-       << "," << l << "," << l << "] --set box.strain=" << strain;
   const auto again =
-      test::run_rheodem("run " + scene() + " " + kTiny + sets.str() + " --out '" + (dir / "again").string() + "'", dir);
+      test::run_rheodem("run " + scene() + " " + kTiny + continue_from(dir / "out" / "last_good_state.csv") +
+                            " --out '" + (dir / "again").string() + "'",
+                        dir);
   INFO(again.err);
   CHECK(again.exit_code == 0);
 }

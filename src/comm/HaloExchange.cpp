@@ -258,25 +258,10 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
 void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_import, bool reverse_direction) {
   // Forward: we send per_export doubles for each export and receive per_import for each import; reverse swaps
   // the roles. One message each way per link (possibly empty), so both sides always agree on what to expect.
-  std::vector<MPI_Request> requests;
-  requests.reserve(2 * links_.size());
-  const int tag = reverse_direction ? kTagReverse : kTagForward;
-  for (std::size_t q = 0; q < links_.size(); ++q) {
-    const Link& link = links_[q];
-    const std::size_t incoming =
-        reverse_direction ? link.export_index.size() * per_export : link.import_count * per_import;
-    if (link.rank == rank_) continue;  // periodic self-images never go through buffers
-    recv_buffer_[q].resize(incoming);
-    requests.emplace_back();
-    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming), MPI_DOUBLE, link.rank, tag, comm_, &requests.back());
-  }
-  for (std::size_t q = 0; q < links_.size(); ++q) {
-    if (links_[q].rank == rank_) continue;
-    requests.emplace_back();
-    MPI_Isend(send_buffer_[q].data(), static_cast<int>(send_buffer_[q].size()), MPI_DOUBLE, links_[q].rank, tag, comm_,
-              &requests.back());
-  }
-  MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
+  std::vector<std::size_t> incoming(links_.size());
+  for (std::size_t q = 0; q < links_.size(); ++q)
+    incoming[q] = reverse_direction ? links_[q].export_index.size() * per_export : links_[q].import_count * per_import;
+  exchange_sized(incoming, reverse_direction ? kTagReverse : kTagForward);
 }
 
 void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
