@@ -103,3 +103,11 @@ TEST_CASE("particle CSV errors name the file and line", "[scene][csv]") {
   CHECK(back[1].velocity.x == ps[0].velocity.x);
   CHECK_FALSE(std::filesystem::exists(path + ".tmp"));
 }
+
+TEST_CASE("rheodem keys lists every key with its default", "[scene]") {
+  const std::string keys = io::describe_keys();
+  for (const char* key : {"particles.count", "packing.phi", "fluid.eta_hat", "shear.gammadot_hat", "run.strain",
+                          "run.dt", "initial.file", "box.lengths", "parallel.deterministic", "parallel.decomposition"})
+    CHECK_THAT(keys, Contains(key));
+  CHECK_THAT(keys, Contains("\"cartesian\""));
+}

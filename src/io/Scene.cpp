@@ -1,5 +1,6 @@
 #include "io/Scene.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -378,10 +379,16 @@ Scene load_scene(const std::string& path, const std::vector<std::string>& overri
 }
 
 std::string describe_keys() {
+  std::size_t name_width = 0, default_width = 0;
+  for (const auto& k : key_table()) {
+    name_width = std::max(name_width, std::string(k.name).size());
+    default_width = std::max(default_width, std::string(k.default_text).size());
+  }
   std::ostringstream out;
   for (const auto& k : key_table()) {
-    out << k.name << std::string(24 - std::min<std::size_t>(23, std::string(k.name).size()), ' ') << k.default_text
-        << std::string(14 - std::min<std::size_t>(13, std::string(k.default_text).size()), ' ') << k.meaning << "\n";
+    const std::string name = k.name, def = k.default_text;
+    out << name << std::string(name_width + 2 - name.size(), ' ') << def
+        << std::string(default_width + 2 - def.size(), ' ') << k.meaning << "\n";
   }
   return out.str();
 }
