@@ -189,20 +189,17 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
         }
       }
     }
-  } catch (const core::InstabilityError&) {
-    // Every rank stops here together: keep what is known to be good.
-    const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
-    if (root) {
-      write_state(path("last_good_state.csv"), good, sim.last_good_box(),
-                  "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
-      io::write_stress_csv(path("stress.csv"), sim.samples());
-    }
-    throw;
-  } catch (const std::exception&) {
-    if (mpi.size() == 1) {  // on many ranks the others may be waiting in a collective: no gather, main aborts
-      write_state(path("last_good_state.csv"), sim.last_good_state(), sim.last_good_box(),
-                  "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
-      io::write_stress_csv(path("stress.csv"), sim.samples());
+  } catch (const std::exception& e) {
+    // Keep what is known to be good. After an instability every rank is here together, so the state can be
+    // gathered; after any other error on many ranks the others may be waiting in a collective (main aborts them).
+    const bool collective = dynamic_cast<const core::InstabilityError*>(&e) != nullptr;
+    if (collective || mpi.size() == 1) {
+      const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
+      if (root) {
+        write_state(path("last_good_state.csv"), good, sim.last_good_box(),
+                    "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+        io::write_stress_csv(path("stress.csv"), sim.samples());
+      }
     }
     throw;
   }
