@@ -8,6 +8,7 @@
 
 #include <catch2/catch.hpp>
 #include <map>
+#include <numeric>
 
 #include "TestSupport.hpp"
 #include "comm/HaloExchange.hpp"
@@ -203,4 +204,115 @@ TEST_CASE("METIS decomposition, re-partitioned at every rebuild: the same bits a
   if (size > 1) CHECK(repartitions > 5);
   CHECK(c.position == 0.0);
   CHECK(c.velocity == 0.0);
+}
+
+TEST_CASE("a sliding frictional contact carried across rank boundaries keeps its tangential history", "[mpi]") {
+  // Two touching spheres travel together along x (the axis the ranks are cut along) while sliding past each other
+  // along y, so the tangential spring u^t (Eq. 2) builds up while they migrate to other ranks. With the history
+  // lost at a migration the tangential force would drop back to k_t |v_t| dt; here it must follow the one-rank run
+  // step by step.
+  core::SimulationParams p;
+  p.dt = 0.02;
+  p.skin = 0.1;
+  const core::Box box({10.0, 4.0, 4.0}, 0.0);
+  const Vec3 common{2.0, 0.0, 0.0}, slide{0.0, 0.025, 0.0};
+  const std::vector<core::ParticleState> start = {
+      test::particle(0, 1.0, {4.6, 1.5, 1.5}, common + slide),
+      test::particle(1, 1.0, {5.59, 1.5, 1.5}, common - slide),  // overlap 0.01 at rest: the widest compression
+  };
+  // 1.4 length units: 0 crosses x = 5 (2 and 4 ranks), 1 crosses x = 6.67 (3 ranks); the contact (a quarter
+  // period π/2 sqrt(m_red/k_n) ≈ 0.8) lasts the whole run.
+  constexpr int kSteps = 35;
+
+  std::vector<Vec3> reference_force;
+  {
+    comm::HaloExchange self(MPI_COMM_SELF);
+    core::Simulation serial(p, box, start, self);
+    for (int k = 0; k < kSteps; ++k) {
+      serial.step();
+      const auto& s = serial.store();
+      for (std::size_t i = 0; i < s.n_owned(); ++i)
+        if (s.id[i] == 0) reference_force.push_back(s.force[i]);
+    }
+  }
+  comm::HaloExchange world(MPI_COMM_WORLD);
+  std::vector<core::ParticleState> mine;
+  for (const auto& q : start)
+    if (world.owns(q.position, box)) mine.push_back(q);
+  core::Simulation parallel(p, box, mine, world);
+  int owner_changes = 0;
+  int previous_owner[2] = {-1, -1};
+  double worst = 0.0;
+  for (int k = 0; k < kSteps; ++k) {
+    parallel.step();
+    const auto& s = parallel.store();
+    // force on particle 0, and the rank owning each particle (+1), summed over ranks
+    double reduced[5] = {0, 0, 0, 0, 0};
+    for (std::size_t i = 0; i < s.n_owned(); ++i) {
+      if (s.id[i] == 0) reduced[0] = s.force[i].x, reduced[1] = s.force[i].y, reduced[2] = s.force[i].z;
+      reduced[3 + s.id[i]] = world.rank() + 1.0;
+    }
+    world.sum_all(reduced);
+    const Vec3 f{reduced[0], reduced[1], reduced[2]};
+    for (int q = 0; q < 2; ++q) {
+      const int owner = static_cast<int>(reduced[3 + q]) - 1;
+      if (previous_owner[q] >= 0 && owner != previous_owner[q]) ++owner_changes;
+      previous_owner[q] = owner;
+    }
+    const Vec3& expected = reference_force[static_cast<std::size_t>(k)];
+    worst = std::max(worst, core::norm(f - expected) / core::norm(expected));
+  }
+  int size = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  INFO("owner changes " << owner_changes << ", worst relative force difference " << worst);
+  CHECK(core::norm(reference_force.back()) > 0.0);  // still in contact at the end
+  if (size > 1) CHECK(owner_changes >= 1);
+  // the spring holds far more than one step's worth k_t |2 v_slide| dt: the history matters
+  double largest_tangential = 0.0;
+  for (const Vec3& f : reference_force) largest_tangential = std::max(largest_tangential, std::abs(f.y));
+  INFO("largest tangential force " << largest_tangential);
+  CHECK(largest_tangential > 10.0 * p.contact.kt * 0.05 * p.dt);
+  CHECK(worst < 1e-12);
+}
+
+TEST_CASE("METIS balances measured work, not particle counts", "[mpi][metis]") {
+  // The particles in one corner cube of the box (1/27 of it) cost twenty times as much as the others: 40% of the
+  // work in a small region. The partition from the work weights must even out the work; one from particle counts
+  // alone does not.
+  Vec3 lengths;
+  const auto start = make_state(2000, 0.5, 51, core::Box({1, 1, 1}, 0.0), 0.0, &lengths);
+  const core::Box box(lengths, 0.0);
+  auto work_of = [&](const core::ParticleStore& s) {
+    std::vector<std::int64_t> w(s.n_owned());
+    for (std::size_t i = 0; i < s.n_owned(); ++i) {
+      const bool heavy = s.x[i].x < lengths.x / 3 && s.x[i].y < lengths.y / 3 && s.x[i].z < lengths.z / 3;
+      w[i] = heavy ? 20 : 1;
+    }
+    return w;
+  };
+  auto work_imbalance = [&](bool weigh_work) {
+    comm::DecompositionOptions metis;
+    metis.kind = comm::DecompositionOptions::Kind::Metis;
+    comm::HaloExchange world(MPI_COMM_WORLD, metis);
+    core::ParticleStore store;
+    for (std::size_t i = 0; i < start.size(); ++i)
+      if (static_cast<int>(i % static_cast<std::size_t>(world.size())) == world.rank()) store.add_owned(start[i]);
+    core::ContactHistoryMap none;
+    const auto work = work_of(store);
+    world.migrate(store, box, none, weigh_work ? std::span<const std::int64_t>(work) : std::span<const std::int64_t>());
+    REQUIRE(world.sum_all(static_cast<std::int64_t>(store.n_owned())) == 2000);
+    const auto after = work_of(store);
+    const auto mine = std::accumulate(after.begin(), after.end(), std::int64_t{0});
+    const auto total = world.sum_all(mine);
+    double max_work[1] = {static_cast<double>(mine)};
+    world.max_all(max_work);
+    return max_work[0] / (static_cast<double>(total) / world.size());
+  };
+  int size = 1;
+  MPI_Comm_size(MPI_COMM_WORLD, &size);
+  const double weighted = work_imbalance(true), counted = work_imbalance(false);
+  INFO("work imbalance (max / mean): weighted by work " << weighted << ", by particle counts " << counted);
+  // One heavy cell (~6 particles × 20) is ~7% of a rank's mean work at 2 ranks: the partition's granularity.
+  CHECK(weighted < 1.15);
+  if (size > 1) CHECK(counted > 1.3);
 }

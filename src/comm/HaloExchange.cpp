@@ -3,6 +3,7 @@
 #include "comm/CellDecomposition.hpp"
 
 #include <algorithm>
+#include <numeric>
 #include <sstream>
 #include <stdexcept>
 #include <unordered_map>
@@ -36,9 +37,11 @@ HaloExchange::HaloExchange(MPI_Comm comm, DecompositionOptions options) : comm_(
   decomposition_ = std::make_unique<CartesianDecomposition>(std::array<int, 3>{dims[0], dims[1], dims[2]});
 }
 
-void HaloExchange::repartition(const core::ParticleStore& store, const core::Box& box) {
-  // Cells of fractional space weighted by the particles they hold now (summed over ranks); every rank computes the
-  // same METIS partition from the same weights.
+void HaloExchange::repartition(const core::ParticleStore& store, const core::Box& box,
+                               std::span<const std::int64_t> work) {
+  // Cells of fractional space weighted by the measured work of the particles they hold now (summed over ranks;
+  // particle counts before the first list exists); every rank computes the same METIS partition from the same
+  // weights.
   const Vec3 spacing = box.face_spacing();
   std::array<int, 3> cells{};
   for (int a = 0; a < 3; ++a)
@@ -51,7 +54,7 @@ void HaloExchange::repartition(const core::ParticleStore& store, const core::Box
     for (int a = 0; a < 3; ++a)
       c[a] = std::clamp(static_cast<int>(s[a] * cells[static_cast<std::size_t>(a)]), 0,
                         cells[static_cast<std::size_t>(a)] - 1);
-    ++weight[static_cast<std::size_t>((c[2] * cells[1] + c[1]) * cells[0] + c[0])];
+    weight[static_cast<std::size_t>((c[2] * cells[1] + c[1]) * cells[0] + c[0])] += work.empty() ? 1 : work[i];
   }
   MPI_Allreduce(MPI_IN_PLACE, weight.data(), static_cast<int>(weight.size()), MPI_INT64_T, MPI_SUM, comm_);
   decomposition_ = std::make_unique<CellDecomposition>(cells, partition_cells_metis(cells, weight, size_));
@@ -64,19 +67,23 @@ bool HaloExchange::owns(const Vec3& x, const core::Box& box) const {
   return decomposition_->owner(box.to_fractional(y)) == rank_;
 }
 
-void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box, core::ContactHistoryMap& history) {
+void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box, core::ContactHistoryMap& history,
+                           std::span<const std::int64_t> work) {
   const std::size_t n = store.n_owned();
+  if (!work.empty() && work.size() != n) throw std::invalid_argument("migrate: one work value per owned particle");
   for (std::size_t i = 0; i < n; ++i) store.image[i] = store.image[i] + box.wrap(store.x[i], store.v[i]);
   if (size_ == 1) return;
   if (options_.kind == DecompositionOptions::Kind::Metis) {
     if (repartitions_ == 0) {
-      repartition(store, box);
+      repartition(store, box, work);
     } else if (++rebuilds_since_check_ >= options_.rebalance_every) {
       rebuilds_since_check_ = 0;
-      double load[2] = {static_cast<double>(n), static_cast<double>(n)};
+      const double mine =
+          work.empty() ? static_cast<double>(n) : static_cast<double>(std::accumulate(work.begin(), work.end(), 0LL));
+      double load[2] = {mine, mine};
       MPI_Allreduce(MPI_IN_PLACE, &load[0], 1, MPI_DOUBLE, MPI_MAX, comm_);
       MPI_Allreduce(MPI_IN_PLACE, &load[1], 1, MPI_DOUBLE, MPI_SUM, comm_);
-      if (load[0] > options_.rebalance_threshold * load[1] / size_) repartition(store, box);
+      if (load[0] > options_.rebalance_threshold * load[1] / size_) repartition(store, box, work);
     }
   }
 
@@ -326,29 +333,53 @@ void HaloExchange::end_forward(core::ParticleStore& store, const core::Box& box)
 }
 
 void HaloExchange::reverse(core::ParticleStore& store) {
+  begin_reverse(store);
+  end_reverse(store);
+}
+
+void HaloExchange::begin_reverse(core::ParticleStore& store) {
   const std::size_t n_owned = store.n_owned();
+  pending_.clear();
   for (std::size_t q = 0; q < links_.size(); ++q) {
-    if (links_[q].rank == rank_) continue;
+    const Link& link = links_[q];
+    if (link.rank == rank_) continue;
+    recv_buffer_[q].resize(link.export_index.size() * kReverseDoubles);
+    pending_.emplace_back();
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_DOUBLE, link.rank, kTagReverse,
+              comm_, &pending_.back());
+  }
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    if (link.rank == rank_) continue;
     auto& b = send_buffer_[q];
-    b.resize(links_[q].import_count * kReverseDoubles);
+    b.resize(link.import_count * kReverseDoubles);
     double* p = b.data();
-    for (std::size_t k = 0; k < links_[q].import_count; ++k) {
-      const std::size_t g = n_owned + links_[q].import_begin + k;
+    for (std::size_t k = 0; k < link.import_count; ++k) {
+      const std::size_t g = n_owned + link.import_begin + k;
       const Vec3 fields[2] = {store.force[g], store.torque[g]};
       for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
     }
+    pending_.emplace_back();
+    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_DOUBLE, link.rank, kTagReverse, comm_, &pending_.back());
   }
-  exchange_buffers(kReverseDoubles, kReverseDoubles, true);
+}
+
+void HaloExchange::end_reverse(core::ParticleStore& store) {
+  const std::size_t n_owned = store.n_owned();
+  // Periodic self-images first (no message): their sources are owned here.
+  for (const Link& link : links_) {
+    if (link.rank != rank_) continue;
+    for (std::size_t k = 0; k < link.import_count; ++k) {
+      const std::size_t g = n_owned + link.import_begin + k, src = link.export_index[k];
+      store.force[src] += store.force[g];
+      store.torque[src] += store.torque[g];
+    }
+  }
+  MPI_Waitall(static_cast<int>(pending_.size()), pending_.data(), MPI_STATUSES_IGNORE);
+  pending_.clear();
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
-    if (link.rank == rank_) {
-      for (std::size_t k = 0; k < link.import_count; ++k) {
-        const std::size_t g = n_owned + link.import_begin + k, src = link.export_index[k];
-        store.force[src] += store.force[g];
-        store.torque[src] += store.torque[g];
-      }
-      continue;
-    }
+    if (link.rank == rank_) continue;
     for (std::size_t k = 0; k < link.export_index.size(); ++k) {
       const double* p = recv_buffer_[q].data() + k * kReverseDoubles;
       store.force[link.export_index[k]] += get(p);

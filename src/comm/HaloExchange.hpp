@@ -41,7 +41,8 @@ class HaloExchange final : public core::Exchange {
   int size() const override { return size_; }
   const Decomposition& decomposition() const { return *decomposition_; }
 
-  void migrate(core::ParticleStore& store, const core::Box& box, core::ContactHistoryMap& history) override;
+  void migrate(core::ParticleStore& store, const core::Box& box, core::ContactHistoryMap& history,
+               std::span<const std::int64_t> work = {}) override;
   bool owns(const core::Vec3& x, const core::Box& box) const override;
   void build_halo(core::ParticleStore& store, const core::Box& box, double margin) override;
   void forward(core::ParticleStore& store, const core::Box& box) override;
@@ -49,6 +50,8 @@ class HaloExchange final : public core::Exchange {
   void end_forward(core::ParticleStore& store, const core::Box& box) override;
   void progress() override;
   void reverse(core::ParticleStore& store) override;
+  void begin_reverse(core::ParticleStore& store) override;
+  void end_reverse(core::ParticleStore& store) override;
 
   double max_all(double value) override;
   void max_all(std::span<double> values) override;
@@ -81,7 +84,7 @@ class HaloExchange final : public core::Exchange {
   void exchange_sized(const std::vector<std::size_t>& incoming, int tag);
   std::size_t link_of_ghost(std::size_t k) const;
 
-  void repartition(const core::ParticleStore& store, const core::Box& box);
+  void repartition(const core::ParticleStore& store, const core::Box& box, std::span<const std::int64_t> work);
 
   MPI_Comm comm_;
   DecompositionOptions options_;

@@ -24,8 +24,10 @@ class Exchange {
   /// \pre no ghosts. \post every owned particle lies in this rank's region of the primary cell (fractional
   /// coordinates in [0, 1)), its image counter updated and its velocity shifted by any Lees–Edwards offset crossed;
   /// particles that left the region were sent to their new owners with the history entries of the pairs whose
-  /// smaller id they carry.
-  virtual void migrate(ParticleStore& store, const Box& box, ContactHistoryMap& history) = 0;
+  /// smaller id they carry. `work` (empty, or one value per owned particle) is the measured cost of each particle
+  /// — its share of the pair evaluations of the last list — which a load-balancing decomposition weighs.
+  virtual void migrate(ParticleStore& store, const Box& box, ContactHistoryMap& history,
+                       std::span<const std::int64_t> work = {}) = 0;
 
   /// Whether this rank owns the point x (after wrapping into the primary cell).
   virtual bool owns(const Vec3& x, const Box& box) const = 0;
@@ -47,6 +49,12 @@ class Exchange {
 
   /// Reverse exchange: adds ghost forces and torques into their sources (Newton's third law across images/ranks).
   virtual void reverse(ParticleStore& store) = 0;
+
+  /// reverse() in two halves, so that pairs without ghost partners can be computed while the ghost forces travel:
+  /// begin packs the (final) ghost forces and posts the messages, end waits and adds them, and the periodic
+  /// self-image shares, into their sources. Owned forces may keep accumulating in between.
+  virtual void begin_reverse(ParticleStore& store) = 0;
+  virtual void end_reverse(ParticleStore& store) = 0;
 
   virtual double max_all(double value) = 0;
   virtual void max_all(std::span<double> values) = 0;

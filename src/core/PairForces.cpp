@@ -1,6 +1,7 @@
 // Explicit instantiation unit of the pair kernel: the 64 variants are compiled here once.
 #include "core/PairForces.hpp"
 
+#include <algorithm>
 #include <array>
 #include <stdexcept>
 
@@ -9,11 +10,13 @@
 namespace rheodem::core {
 
 namespace {
+// Rows between progress calls: ~256 rows × ~7 pairs × ~25 ns ≈ 45 µs between polls.
+constexpr std::size_t kProgressMask = 255;
 
 template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally, bool Deterministic, bool Split>
 void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec3>& history,
                  const SimulationParams& params, PairTally* tally, PairForceStats& stats, PairResults* results,
-                 PairRange range, ProgressHook progress, void* progress_context) {
+                 const PairSweep& sweep) {
   const std::size_t n_owned = store.n_owned();
   const Vec3* __restrict x = store.x.data();
   const Vec3* __restrict v = store.v.data();
@@ -38,12 +41,14 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
 
   // Rows to visit: every owned particle, or (boundary pass) only those with ghost partners.
   // (Split is the interior/boundary form; the whole-list form keeps the plain loop.)
+  const PairRange range = sweep.range;
   const bool boundary = Split && range == PairRange::Boundary;
-  const std::size_t n_rows = boundary ? list.boundary_rows().size() : n_owned;
-  for (std::size_t row = 0; row < n_rows; ++row) {
+  const std::size_t row_end = boundary ? list.boundary_rows().size() : std::min(sweep.row_end, n_owned);
+  const std::size_t row_begin = boundary ? 0 : std::min(sweep.row_begin, row_end);
+  for (std::size_t row = row_begin; row < row_end; ++row) {
     const std::size_t i = boundary ? list.boundary_rows()[row] : row;
     if constexpr (Split) {
-      if (progress && (row & 255) == 0) progress(progress_context);
+      if (sweep.progress && (row & kProgressMask) == 0) sweep.progress(sweep.progress_context);
     }
     const Vec3 xi = x[i];
     const double ri = radius[i];
@@ -129,7 +134,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
 }
 
 using KernelFn = void (*)(ParticleStore&, const NeighborList&, std::vector<Vec3>&, const SimulationParams&, PairTally*,
-                          PairForceStats&, PairResults*, PairRange, ProgressHook, void*);
+                          PairForceStats&, PairResults*, const PairSweep&);
 
 template <std::size_t Index>
 constexpr KernelFn kernel_at() {
@@ -148,20 +153,19 @@ constexpr auto kKernels = make_table(std::make_index_sequence<64>{});
 
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats, PairResults* results, PairRange range, ProgressHook progress,
-                         void* progress_context) {
+                         PairForceStats& stats, PairResults* results, const PairSweep& sweep) {
   // Tangential lubrication only exists with lubrication; the table index collapses the impossible combination.
   const std::size_t index = (variant.lubrication ? 8u : 0u) |
                             (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
                             (variant.friction ? 2u : 0u) | (variant.tally ? 1u : 0u) |
-                            (variant.deterministic ? 16u : 0u) | (range != PairRange::All ? 32u : 0u);
+                            (variant.deterministic ? 16u : 0u) | (sweep.range != PairRange::All ? 32u : 0u);
   history.resize(list.size());
   if (variant.deterministic) {
     if (!results) throw std::invalid_argument("the deterministic pair kernel needs a PairResults buffer");
     if (results->force.size() < list.size()) results->force.resize(list.size());
     if (results->arm.size() < list.size()) results->arm.resize(list.size());
   }
-  kKernels[index](store, list, history, params, tally, stats, results, range, progress, progress_context);
+  kKernels[index](store, list, history, params, tally, stats, results, sweep);
 }
 
 }  // namespace rheodem::core

@@ -64,9 +64,19 @@ enum class PairRange { All, Interior, Boundary };
 /// Called every few hundred rows, so that communication in flight can make progress while pairs are computed.
 using ProgressHook = void (*)(void* context);
 
+/// Which part of the list one call sweeps. Interior sweeps may be cut into row ranges [row_begin, row_end) so that
+/// one part hides the forward exchange and the other the reverse exchange; a Boundary sweep visits every row with
+/// ghost partners.
+struct PairSweep {
+  PairRange range = PairRange::All;
+  std::size_t row_begin = 0;
+  std::size_t row_end = static_cast<std::size_t>(-1);
+  ProgressHook progress = nullptr;
+  void* progress_context = nullptr;
+};
+
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats, PairResults* results = nullptr, PairRange range = PairRange::All,
-                         ProgressHook progress = nullptr, void* progress_context = nullptr);
+                         PairForceStats& stats, PairResults* results = nullptr, const PairSweep& sweep = {});
 
 }  // namespace rheodem::core

@@ -11,6 +11,9 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Share of the interior rows computed while the forward exchange is in flight; the rest hides the reverse one.
+constexpr double kForwardShare = 0.4;
+
 class ScopedTimer {
  public:
   explicit ScopedTimer(double& sink) : sink_(sink), start_(Clock::now()) {}
@@ -76,8 +79,14 @@ void Simulation::rebuild() {
     }
   }
 
+  // Work per owned particle for a load-balancing decomposition: its list row (the pairs it evaluates) plus the
+  // per-particle share of integration and exchange, about half a pair evaluation (bench/README.md phase times);
+  // in units of a quarter pair.
+  particle_work_.resize(store_.n_owned());
+  for (std::size_t i = 0; i < store_.n_owned(); ++i)
+    particle_work_[i] = 2 + 4 * static_cast<std::int64_t>(i < list_.rows() ? list_.end(i) - list_.begin(i) : 0);
   store_.clear_ghosts();
-  exchange_.migrate(store_, box_, history_cold_);
+  exchange_.migrate(store_, box_, history_cold_, particle_work_);
   if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0) {
     store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
   }
@@ -194,7 +203,8 @@ void Simulation::gather_pair_results() {
 }
 
 void Simulation::compute_forces(bool tally, const SimulationParams& params, bool overlap_halo) {
-  double waited = 0.0;  // time in end_forward, inside the force phase: booked as comm
+  double waited = 0.0;  // time in the overlapped exchanges, inside the force phase: booked as comm
+  bool reversed = false;
   {
     ScopedTimer timer(timers_.force);
     std::fill(store_.force.begin(), store_.force.end(), Vec3{});
@@ -203,20 +213,39 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
     const KernelVariant variant = kernel_variant(params, tally);
     PairTally* tally_out = tally ? &tally_ : nullptr;
     if (overlap_halo) {
-      // Pairs with owned partners while the ghosts travel, then the rest.
-      PairForceStats interior;
+      // Interior rows [0, k) hide the forward exchange; the ghost partners follow; then, in the non-deterministic
+      // kernel, the ghost forces travel back while the interior rows [k, n) are computed.
+      const bool overlap_reverse = !params.deterministic;
+      const std::size_t split_row =
+          overlap_reverse ? static_cast<std::size_t>(kForwardShare * static_cast<double>(store_.n_owned()))
+                          : store_.n_owned();
       auto progress = [](void* exchange) { static_cast<Exchange*>(exchange)->progress(); };
-      compute_pair_forces(variant, store_, list_, history_, params, tally_out, interior, &pair_results_,
-                          PairRange::Interior, progress, &exchange_);
+      PairForceStats part[3];
+      compute_pair_forces(variant, store_, list_, history_, params, tally_out, part[0], &pair_results_,
+                          {PairRange::Interior, 0, split_row, progress, &exchange_});
       {
         ScopedTimer comm_timer(waited);
         exchange_.end_forward(store_, box_);
       }
-      compute_pair_forces(variant, store_, list_, history_, params, tally_out, force_stats_, &pair_results_,
-                          PairRange::Boundary);
-      if (interior.max_overlap_fraction > force_stats_.max_overlap_fraction ||
-          std::isnan(interior.max_overlap_fraction))
-        force_stats_ = interior;
+      compute_pair_forces(variant, store_, list_, history_, params, tally_out, part[1], &pair_results_,
+                          {PairRange::Boundary});
+      if (overlap_reverse) {
+        {
+          ScopedTimer comm_timer(waited);
+          exchange_.begin_reverse(store_);
+        }
+        compute_pair_forces(variant, store_, list_, history_, params, tally_out, part[2], &pair_results_,
+                            {PairRange::Interior, split_row, store_.n_owned(), progress, &exchange_});
+        {
+          ScopedTimer comm_timer(waited);
+          exchange_.end_reverse(store_);
+        }
+      }
+      force_stats_ = part[0];
+      for (const PairForceStats& p : {part[1], part[2]})
+        if (p.max_overlap_fraction > force_stats_.max_overlap_fraction || std::isnan(p.max_overlap_fraction))
+          force_stats_ = p;
+      reversed = overlap_reverse;
     } else {
       compute_pair_forces(variant, store_, list_, history_, params, tally_out, force_stats_, &pair_results_);
     }
@@ -237,7 +266,7 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
   }
   timers_.force -= waited;
   timers_.comm += waited;
-  if (params.deterministic) return;
+  if (params.deterministic || reversed) return;
   ScopedTimer timer(timers_.comm);
   exchange_.reverse(store_);
 }
@@ -291,7 +320,10 @@ void Simulation::step() {
   const auto sanitize = [](double v) { return std::isnan(v) ? std::numeric_limits<double>::infinity() : v; };
   double reduced[3] = {sanitize(2.0 * local_disp + affine), sanitize(local_disp),
                        sanitize(force_stats_.max_overlap_fraction)};
-  exchange_.max_all(reduced);
+  {
+    ScopedTimer timer(timers_.comm);
+    exchange_.max_all(reduced);
+  }
   const double criterion = reduced[0], max_disp = reduced[1];
   check_overlap(reduced[2]);
   if (pending_good_) {  // the state saved at the end of the last rebuild step has now passed its overlap check

@@ -2,7 +2,8 @@
 //
 //   step():  kick ½dt (f, τ from the last step) → advance the box tilt → drift dt (measuring non-affine
 //            displacement) → rebuild() if needed, else forward exchange → pair forces with half-step velocities
-//            → reverse exchange → kick ½dt → stress sample on sampling steps.
+//            → reverse exchange → kick ½dt → stress sample on sampling steps. On several ranks both exchanges are
+//            overlapped with the pairs that have no ghost partner.
 //
 // Velocity-dependent forces (lubrication, tangential history) see the half-step velocities, as in LAMMPS' Verlet.
 // Everything a rebuild does — migrate, spatial sort, halo plan, neighbour list, contact-history remap — sits behind
@@ -94,7 +95,8 @@ class Simulation {
  private:
   void rebuild();
   /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
-  /// the pairs without ghost partners.
+  /// the first share of the pairs without ghost partners; the reverse exchange then travels while the rest of
+  /// them are computed (not in the deterministic kernel, whose remote shares go by exchange_pair_results).
   void compute_forces(bool tally, const SimulationParams& params, bool overlap_halo = false);
   void build_gather_plan();
   void gather_pair_results();
@@ -108,9 +110,10 @@ class Simulation {
   Exchange& exchange_;
   ParticleStore store_;
   NeighborList list_;
-  std::vector<Vec3> history_;               // hot form, aligned with list_
-  ContactHistoryMap history_cold_;          // keyed by (smaller id, larger id)
-  std::vector<Vec3> reference_fractional_;  // owned s at the last build
+  std::vector<Vec3> history_;                // hot form, aligned with list_
+  ContactHistoryMap history_cold_;           // keyed by (smaller id, larger id)
+  std::vector<std::int64_t> particle_work_;  // per owned particle at the last rebuild, for load balancing
+  std::vector<Vec3> reference_fractional_;   // owned s at the last build
   // Deterministic summation (params.deterministic): per-entry pair results and, per owned particle, the entries
   // that act on it in partner-id order (top bit set: the particle is the entry's partner j, so the force flips).
   PairResults pair_results_;

@@ -180,7 +180,7 @@ const std::vector<KeySpec>& key_table() {
          s.rebalance_every = v.i;
        }},
       {"parallel.rebalance_threshold", Kind::Float, "1.1",
-       "metis: re-partition when max/mean particles per rank exceeds this, >= 1",
+       "metis: re-partition when max/mean work (pair evaluations) per rank exceeds this, >= 1",
        [](Scene& s, const Value& v) {
          if (!(v.f >= 1.0)) out_of_range("must be >= 1");
          s.rebalance_threshold = v.f;
