@@ -21,6 +21,11 @@ find_package(MPI REQUIRED COMPONENTS CXX)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(toml11 REQUIRED CONFIG)
+set(HDF5_PREFER_PARALLEL ON)
+find_package(HDF5 REQUIRED COMPONENTS C)
+if(NOT HDF5_IS_PARALLEL)
+  message(FATAL_ERROR "rheodem needs the parallel (MPI) build of HDF5: apt-get install libhdf5-openmpi-dev")
+endif()
 
 add_library(rheodem_warnings INTERFACE)
 target_compile_options(rheodem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow $<$<BOOL:${RHEODEM_WERROR}>:-Werror>)
@@ -63,8 +68,12 @@ add_library(rheodem::analysis ALIAS rheodem_analysis)
 add_library(rheodem_io STATIC
   src/io/Scene.cpp
   src/io/ParticleCsv.cpp
-  src/io/RunOutput.cpp)
-target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::analysis PRIVATE rheodem_warnings toml11::toml11)
+  src/io/RunOutput.cpp
+  src/io/Hdf5.cpp
+  src/io/RunFile.cpp)
+# hdf5.h includes mpi.h, which the HDF5 target does not carry: always together with MPI::MPI_CXX.
+target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::analysis MPI::MPI_CXX HDF5::HDF5
+                                 PRIVATE rheodem_warnings toml11::toml11)
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)
 

@@ -40,3 +40,10 @@ function(rheodem_add_mpi_test name target)
   endforeach()
 endfunction()
 rheodem_add_mpi_test("decomposition against one rank" rheodem_mpi_tests RANKS 1 2 3 4)
+
+# run.h5 read back with h5py (the reader users have), from runs on 1, 2 and 3 ranks; the schema in docs/output.md.
+add_test(NAME "h5: run.h5 on 1, 2 and 3 ranks, identical frames, schema of docs/output.md"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_run_file.py $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR}/docs/output.md ${CMAKE_CURRENT_BINARY_DIR}/work/h5-run-file)
+set_tests_properties("h5: run.h5 on 1, 2 and 3 ranks, identical frames, schema of docs/output.md"
+                     PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)

@@ -111,3 +111,66 @@ TEST_CASE("rheodem keys lists every key with its default", "[scene]") {
     CHECK_THAT(keys, Contains(key));
   CHECK_THAT(keys, Contains("\"cartesian\""));
 }
+
+TEST_CASE("the resolved scene names every key and reads back to the same scene", "[scene]") {
+  const io::Scene s = io::parse_scene(
+      "[particles]\ncount = 500\n[fluid]\neta_hat = 1e-3\nh_outer = 0.04\n[shear]\ngammadot_hat = 1e-3\n"
+      "[run]\nstrain = 2.0\ndiscard_strain = 0.5\nsample_every = 20\n[parallel]\ndecomposition = \"metis\"\n"
+      "[output]\ntrajectory_strain = 0.1\nobservables_every = 40\n",
+      "scene.toml", {});
+  const double dt = 0.0123456789012345;
+  const std::string text = io::resolved_scene_toml(s, dt);
+  // Every key the table knows, except those that do not apply to this scene, is written out.
+  for (const char* key : {"count",
+                          "seed",
+                          "size_ratio",
+                          "phi",
+                          "strain",
+                          "mu_p",
+                          "kt_over_kn",
+                          "eta_hat",
+                          "tangential",
+                          "surface_velocity",
+                          "h_inner",
+                          "h_outer",
+                          "gammadot_hat",
+                          "discard_strain",
+                          "dt",
+                          "skin",
+                          "sample_every",
+                          "max_overlap",
+                          "progress_seconds",
+                          "deterministic",
+                          "decomposition",
+                          "rebalance_every",
+                          "rebalance_threshold",
+                          "trajectory_every",
+                          "observables_every"}) {
+    INFO(key);
+    CHECK(text.find(std::string("\n") + key + " = ") != std::string::npos);
+  }
+  const io::Scene back = io::parse_scene(text, "resolved", {});
+  CHECK(back.count == 500);
+  CHECK(back.eta_hat == s.eta_hat);
+  CHECK(back.h_outer == s.h_outer);
+  CHECK(*back.strain == *s.strain);
+  CHECK(back.discard_strain == s.discard_strain);
+  CHECK(*back.dt == dt);  // 17 digits: exact
+  CHECK(back.decomposition == "metis");
+  // trajectory_strain 0.1 at gammadot 1e-3 and this dt: round(0.1 / (1e-3 dt)) steps, written as an explicit count
+  CHECK(s.trajectory_interval(dt) == std::llround(0.1 / (1e-3 * dt)));
+  CHECK(back.trajectory_interval(dt) == s.trajectory_interval(dt));
+  CHECK(back.observables_interval() == 40);
+}
+
+TEST_CASE("output cadences are checked", "[scene]") {
+  const std::string base = "[shear]\ngammadot_hat = 1e-3\n[run]\nstrain = 1.0\nsample_every = 20\n";
+  CHECK_THROWS_WITH(io::parse_scene(base + "[output]\nobservables_every = 30\n", "s.toml", {}),
+                    Catch::Contains("output.observables_every (30) must be a multiple of run.sample_every (20)"));
+  CHECK_THROWS_WITH(io::parse_scene(base + "[output]\ntrajectory_every = -1\n", "s.toml", {}),
+                    Catch::Contains("output.trajectory_every must be >= 0"));
+  CHECK_THROWS_WITH(io::parse_scene(base + "[output]\ntrajectory_strain = 0\n", "s.toml", {}),
+                    Catch::Contains("output.trajectory_strain must be > 0"));
+  CHECK(io::parse_scene(base + "[output]\ntrajectory_every = 0\n", "s.toml", {}).trajectory_interval(0.01) == 0);
+  CHECK(io::parse_scene("[run]\nsteps = 10\n", "s.toml", {}).trajectory_interval(0.01) == 1000);
+}

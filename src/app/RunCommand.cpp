@@ -16,6 +16,7 @@
 #include "core/Simulation.hpp"
 #include "core/TimeStep.hpp"
 #include "io/ParticleCsv.hpp"
+#include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
 #include "io/Scene.hpp"
 
@@ -157,9 +158,28 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   auto path = [&](const char* name) { return (std::filesystem::path(out_dir) / name).string(); };
   if (root) {
     std::filesystem::create_directories(out_dir);
-    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv"})
+    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv", "run.h5"})
       std::filesystem::remove(path(name));
   }
+  // Every rank waits for the directory before the collective create of run.h5.
+  MPI_Barrier(mpi.comm());
+  const std::int64_t trajectory_every = scene.trajectory_interval(params.dt);
+  io::RunFileInfo file_info;
+  file_info.scene_text = scene.text;
+  file_info.scene_resolved = io::resolved_scene_toml(scene, params.dt);
+  file_info.scene_file = scene.source;
+  file_info.dt = params.dt;
+  file_info.trajectory_every = trajectory_every;
+  file_info.observables_every = scene.observables_interval();
+  io::RunFile run_file(mpi.comm(), path("run.h5"), sim.store(), file_info);
+  auto write_frame = [&]() {
+    const auto t0 = Clock::now();
+    run_file.write_frame(sim.step_count(), sim.time(), sim.box(), sim.store());
+    run_file.write_observables(sim.samples());
+    run_file.flush();
+    sim.timers().output += std::chrono::duration<double>(Clock::now() - t0).count();
+  };
+  if (trajectory_every > 0) write_frame();
   if (root) {
     std::cout << "rheodem: N = " << n_total << " on " << mpi.size() << " rank(s), phi = " << phi
               << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
@@ -174,6 +194,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   try {
     for (std::int64_t step = 0; step < n_steps; ++step) {
       sim.step();
+      if (trajectory_every > 0 && sim.step_count() % trajectory_every == 0) write_frame();
       if (root && scene.progress_seconds > 0.0) {
         const auto now = Clock::now();
         if (std::chrono::duration<double>(now - last_report).count() >= scene.progress_seconds) {
@@ -194,6 +215,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     // gathered; after any other error on many ranks the others may be waiting in a collective (main aborts them).
     const bool collective = dynamic_cast<const core::InstabilityError*>(&e) != nullptr;
     if (collective || mpi.size() == 1) {
+      run_file.write_observables(sim.samples());
+      run_file.flush();
       const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
       if (root) {
         write_state(path("last_good_state.csv"), good, sim.last_good_box(),
@@ -239,6 +262,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     report.steady_error = e.what();
   }
 
+  run_file.write_observables(sim.samples());
+  run_file.flush();
   const auto final_state = comm::gather_particles(mpi.comm(), sim.owned_state());
   if (root) {
     write_state(path("final_state.csv"), final_state, sim.box(),
@@ -271,7 +296,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     } else {
       std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
     }
-    std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv" << std::endl;
+    std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 ("
+              << run_file.frames() << " frames)" << std::endl;
   }
   return 0;
 }

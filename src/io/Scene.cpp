@@ -190,6 +190,24 @@ const std::vector<KeySpec>& key_table() {
          if (!(v.f >= 0.0)) out_of_range("must be >= 0");
          s.progress_seconds = v.f;
        }},
+      {"output.trajectory_every", Kind::Integer, "from trajectory_strain",
+       "steps between trajectory frames in run.h5 (0: no trajectory), >= 0",
+       [](Scene& s, const Value& v) {
+         if (v.i < 0) out_of_range("must be >= 0");
+         s.trajectory_every = v.i;
+       }},
+      {"output.trajectory_strain", Kind::Float, "0.05",
+       "strain between trajectory frames (sheared scenes; unsheared: every 1000 steps), > 0",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0)) out_of_range("must be > 0");
+         s.trajectory_strain = v.f;
+       }},
+      {"output.observables_every", Kind::Integer, "run.sample_every",
+       "steps between stress records in run.h5, a multiple of run.sample_every",
+       [](Scene& s, const Value& v) {
+         if (v.i < 1) out_of_range("must be >= 1");
+         s.observables_every = v.i;
+       }},
   };
   return table;
 }
@@ -294,6 +312,9 @@ void check_consistency(Scene& s) {
     std::ifstream probe(s.initial_file);
     if (!probe) throw SceneError(s.source + ": initial.file '" + s.initial_file + "' cannot be opened");
   }
+  if (s.observables_every && *s.observables_every % s.sample_every != 0)
+    throw SceneError(s.source + ": output.observables_every (" + std::to_string(*s.observables_every) +
+                     ") must be a multiple of run.sample_every (" + std::to_string(s.sample_every) + ")");
   if (s.box_lengths && std::abs(s.box_strain * s.box_lengths->y) > 0.5 * s.box_lengths->x)
     throw SceneError(s.source + ": box.strain * Ly must not exceed Lx / 2");
 }
@@ -376,6 +397,58 @@ Scene load_scene(const std::string& path, const std::vector<std::string>& overri
   std::stringstream buffer;
   buffer << in.rdbuf();
   return parse_scene(buffer.str(), path, overrides);
+}
+
+std::int64_t Scene::trajectory_interval(double time_step) const {
+  if (trajectory_every) return *trajectory_every;
+  if (gammadot_hat > 0.0)
+    return std::max<std::int64_t>(1, std::llround(trajectory_strain / (gammadot_hat * time_step)));
+  return 1000;
+}
+
+std::int64_t Scene::observables_interval() const {
+  return observables_every ? *observables_every : sample_every;
+}
+
+std::string resolved_scene_toml(const Scene& s, double dt) {
+  std::ostringstream out;
+  out.precision(17);
+  auto quoted = [](const std::string& text) {
+    std::string q = "\"";
+    for (const char c : text) {
+      if (c == '"' || c == '\\') q += '\\';
+      q += c;
+    }
+    return q + "\"";
+  };
+  auto boolean = [](bool b) { return b ? "true" : "false"; };
+  out << "# every key as the run used it (defaults filled in, dt resolved)\n";
+  out << "[particles]\ncount = " << s.count << "\nseed = " << s.seed << "\nsize_ratio = " << s.size_ratio << "\n";
+  out << "[packing]\nphi = " << s.phi << "\n";
+  if (!s.initial_file.empty()) out << "[initial]\nfile = " << quoted(s.initial_file) << "\n";
+  out << "[box]\n";
+  if (s.box_lengths)
+    out << "lengths = [" << s.box_lengths->x << ", " << s.box_lengths->y << ", " << s.box_lengths->z << "]\n";
+  out << "strain = " << s.box_strain << "\n";
+  out << "[contact]\nmu_p = " << s.mu_p << "\nkt_over_kn = " << s.kt_over_kn << "\n";
+  out << "[fluid]\neta_hat = " << s.eta_hat << "\ntangential = " << boolean(s.tangential_lubrication)
+      << "\nsurface_velocity = " << boolean(s.surface_velocity) << "\nh_inner = " << s.h_inner
+      << "\nh_outer = " << s.h_outer << "\n";
+  out << "[shear]\ngammadot_hat = " << s.gammadot_hat << "\n";
+  out << "[run]\n";
+  if (s.strain) out << "strain = " << *s.strain << "\n";
+  if (s.steps) out << "steps = " << *s.steps << "\n";
+  if (s.gammadot_hat > 0.0)
+    out << "discard_strain = " << s.discard_strain << "\n";
+  else
+    out << "discard_steps = " << s.discard_steps << "\n";
+  out << "dt = " << dt << "\nskin = " << s.skin << "\nsample_every = " << s.sample_every
+      << "\nmax_overlap = " << s.max_overlap << "\nprogress_seconds = " << s.progress_seconds << "\n";
+  out << "[parallel]\ndeterministic = " << boolean(s.deterministic) << "\ndecomposition = " << quoted(s.decomposition)
+      << "\nrebalance_every = " << s.rebalance_every << "\nrebalance_threshold = " << s.rebalance_threshold << "\n";
+  out << "[output]\ntrajectory_every = " << s.trajectory_interval(dt)
+      << "\nobservables_every = " << s.observables_interval() << "\n";
+  return out.str();
 }
 
 std::string describe_keys() {

@@ -61,6 +61,15 @@ struct Scene {
   std::string decomposition = "cartesian";  ///< "cartesian" or "metis"
   std::int64_t rebalance_every = 50;
   double rebalance_threshold = 1.1;
+  // [output]
+  std::optional<std::int64_t> trajectory_every;  ///< steps between frames; from trajectory_strain when absent
+  double trajectory_strain = 0.05;
+  std::optional<std::int64_t> observables_every;  ///< steps between stress records; run.sample_every when absent
+
+  /// Steps between trajectory frames (0: none) for time step dt.
+  std::int64_t trajectory_interval(double time_step) const;
+  /// Steps between stress records in the run file.
+  std::int64_t observables_interval() const;
 
   /// The engine parameters, with dt filled in (automatic when not given) from the smallest diameter d_min.
   core::SimulationParams simulation_params(double d_min) const;
@@ -71,6 +80,10 @@ struct Scene {
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides);
 /// Same, from TOML text already in memory.
 Scene parse_scene(const std::string& text, const std::string& source, const std::vector<std::string>& overrides);
+
+/// The scene as the run used it: every key with its value (defaults filled in, dt resolved), as TOML that
+/// parse_scene reads back to the same scene.
+std::string resolved_scene_toml(const Scene& scene, double dt);
 
 /// One line per known key: "section.key  type  default  meaning".
 std::string describe_keys();

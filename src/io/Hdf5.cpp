@@ -1,0 +1,245 @@
+#include "io/Hdf5.hpp"
+
+#include <algorithm>
+#include <cstring>
+#include <filesystem>
+#include <numeric>
+
+namespace rheodem::io::h5 {
+
+void silence_errors() {
+  static const bool done = [] {
+    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)done;
+}
+
+Handle::Handle(hid_t id, Closer close, const std::string& what) : id_(id), close_(close) {
+  if (id_ < 0) throw Error("HDF5: " + what + " failed");
+}
+
+Handle& Handle::operator=(Handle&& o) noexcept {
+  if (this != &o) {
+    reset();
+    id_ = o.id_;
+    close_ = o.close_;
+    o.id_ = -1;
+  }
+  return *this;
+}
+
+void Handle::reset() {
+  if (id_ >= 0 && close_) close_(id_);
+  id_ = -1;
+}
+
+Handle parallel_access(MPI_Comm comm) {
+  silence_errors();
+  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "creating a file-access property list");
+  check(H5Pset_fapl_mpio(fapl, comm, MPI_INFO_NULL), "selecting the MPI-IO driver");
+  // Metadata written collectively by all ranks (one writer, no independent metadata traffic).
+  check(H5Pset_coll_metadata_write(fapl, true), "selecting collective metadata writes");
+  return fapl;
+}
+
+Handle create_file(const std::string& path, MPI_Comm comm) {
+  const Handle fapl = parallel_access(comm);
+  return Handle(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, fapl), H5Fclose, "creating " + path);
+}
+
+Handle open_file(const std::string& path, MPI_Comm comm, bool writable) {
+  silence_errors();
+  if (!std::filesystem::exists(path)) throw Error(path + ": no such file");
+  // H5Fis_accessible reads the superblock: a truncated or foreign file is told apart from an unreadable one.
+  if (H5Fis_hdf5(path.c_str()) <= 0) throw Error(path + ": not an HDF5 file (or its superblock is damaged)");
+  const Handle fapl = parallel_access(comm);
+  const hid_t id = H5Fopen(path.c_str(), writable ? H5F_ACC_RDWR : H5F_ACC_RDONLY, fapl);
+  if (id < 0) throw Error(path + ": cannot be opened as HDF5 (truncated or damaged?)");
+  return Handle(id, H5Fclose, "opening " + path);
+}
+
+Handle create_group(hid_t parent, const std::string& name) {
+  return Handle(H5Gcreate2(parent, name.c_str(), H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose,
+                "creating group " + name);
+}
+
+Handle open_group(hid_t parent, const std::string& name) {
+  return Handle(H5Gopen2(parent, name.c_str(), H5P_DEFAULT), H5Gclose, "opening group " + name);
+}
+
+Handle open_dataset(hid_t parent, const std::string& name) {
+  return Handle(H5Dopen2(parent, name.c_str(), H5P_DEFAULT), H5Dclose, "opening dataset " + name);
+}
+
+bool exists(hid_t parent, const std::string& path) {
+  // H5Lexists on each component, so that a missing intermediate group is "no" rather than an error.
+  std::string prefix;
+  std::size_t start = 0;
+  while (start <= path.size()) {
+    const std::size_t slash = path.find('/', start);
+    const std::string part = path.substr(start, slash == std::string::npos ? std::string::npos : slash - start);
+    if (!part.empty()) {
+      prefix += (prefix.empty() ? "" : "/") + part;
+      if (H5Lexists(parent, prefix.c_str(), H5P_DEFAULT) <= 0) return false;
+    }
+    if (slash == std::string::npos) break;
+    start = slash + 1;
+  }
+  return true;
+}
+
+namespace {
+
+Handle string_type(std::size_t length) {
+  Handle type(H5Tcopy(H5T_C_S1), H5Tclose, "copying the string type");
+  check(H5Tset_size(type, std::max<std::size_t>(length, 1)), "sizing a string type");
+  check(H5Tset_strpad(type, H5T_STR_NULLPAD), "setting string padding");
+  check(H5Tset_cset(type, H5T_CSET_UTF8), "setting UTF-8");
+  return type;
+}
+
+void attribute(hid_t object, const std::string& name, hid_t type, hid_t space, const void* data) {
+  if (H5Aexists(object, name.c_str()) > 0) check(H5Adelete(object, name.c_str()), "replacing attribute " + name);
+  const Handle a(H5Acreate2(object, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+                 "creating attribute " + name);
+  check(H5Awrite(a, type, data), "writing attribute " + name);
+}
+
+}  // namespace
+
+void write_attribute(hid_t object, const std::string& name, const std::string& value) {
+  const Handle type = string_type(value.size());
+  const Handle space(H5Screate(H5S_SCALAR), H5Sclose, "creating a scalar space");
+  attribute(object, name, type, space, value.data());
+}
+
+void write_attribute(hid_t object, const std::string& name, std::span<const std::string> values) {
+  std::size_t width = 1;
+  for (const auto& v : values) width = std::max(width, v.size());
+  std::vector<char> packed(width * values.size(), '\0');
+  for (std::size_t k = 0; k < values.size(); ++k) std::copy(values[k].begin(), values[k].end(), &packed[k * width]);
+  const Handle type = string_type(width);
+  const hsize_t n = values.size();
+  const Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose, "creating an attribute space");
+  attribute(object, name, type, space, packed.data());
+}
+
+void write_attribute(hid_t object, const std::string& name, std::int64_t value) {
+  const Handle space(H5Screate(H5S_SCALAR), H5Sclose, "creating a scalar space");
+  attribute(object, name, H5T_NATIVE_INT64, space, &value);
+}
+
+void write_attribute(hid_t object, const std::string& name, double value) {
+  const Handle space(H5Screate(H5S_SCALAR), H5Sclose, "creating a scalar space");
+  attribute(object, name, H5T_NATIVE_DOUBLE, space, &value);
+}
+
+void write_attribute(hid_t object, const std::string& name, std::span<const int> values) {
+  const hsize_t n = values.size();
+  const Handle space(H5Screate_simple(1, &n, nullptr), H5Sclose, "creating an attribute space");
+  attribute(object, name, H5T_NATIVE_INT, space, values.data());
+}
+
+std::string read_string_attribute(hid_t object, const std::string& name) {
+  const Handle a(H5Aopen(object, name.c_str(), H5P_DEFAULT), H5Aclose, "opening attribute " + name);
+  const Handle type(H5Aget_type(a), H5Tclose, "reading the type of attribute " + name);
+  if (H5Tget_class(type) != H5T_STRING || H5Tis_variable_str(type) > 0)
+    throw Error("HDF5: attribute " + name + " is not a fixed-length string");
+  const std::size_t size = H5Tget_size(type);
+  std::string out(size, '\0');
+  check(H5Aread(a, type, out.data()), "reading attribute " + name);
+  out.resize(std::strlen(out.c_str()));
+  return out;
+}
+
+Handle collective_transfer() {
+  Handle dxpl(H5Pcreate(H5P_DATASET_XFER), H5Pclose, "creating a transfer property list");
+  check(H5Pset_dxpl_mpio(dxpl, H5FD_MPIO_COLLECTIVE), "selecting collective transfers");
+  return dxpl;
+}
+
+void write_string_dataset(hid_t parent, const std::string& name, const std::string& text, bool writer) {
+  // Fixed-length: parallel HDF5 cannot write variable-length data. Rank 0 writes, the others select nothing.
+  const Handle type = string_type(text.size());
+  const Handle space(H5Screate(H5S_SCALAR), H5Sclose, "creating a scalar space");
+  const Handle set(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
+                   "creating dataset " + name);
+  const Handle file_space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+  const Handle memory_space(H5Screate(H5S_SCALAR), H5Sclose, "creating a scalar space");
+  if (!writer) {
+    check(H5Sselect_none(file_space), "selecting nothing");
+    check(H5Sselect_none(memory_space), "selecting nothing");
+  }
+  const Handle dxpl = collective_transfer();
+  check(H5Dwrite(set, type, memory_space, file_space, dxpl, text.data()), "writing dataset " + name);
+}
+
+std::string read_string_dataset(hid_t parent, const std::string& name) {
+  const Handle set = open_dataset(parent, name);
+  const Handle type(H5Dget_type(set), H5Tclose, "reading the type of " + name);
+  if (H5Tget_class(type) != H5T_STRING || H5Tis_variable_str(type) > 0)
+    throw Error("HDF5: dataset " + name + " is not a fixed-length string");
+  std::string out(H5Tget_size(type), '\0');
+  check(H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "reading dataset " + name);
+  out.resize(std::strlen(out.c_str()));
+  return out;
+}
+
+AppendableDataset::AppendableDataset(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record)
+    : record_(std::move(record)), name_(name) {
+  std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED}, chunk{1};
+  for (const hsize_t d : record_) {
+    dims.push_back(d);
+    max_dims.push_back(d);
+    chunk.push_back(std::max<hsize_t>(d, 1));
+  }
+  // One record per chunk, its first axis cut so that a chunk stays near 1 MiB.
+  const hsize_t element = H5Tget_size(type);
+  if (chunk.size() > 1) {
+    const hsize_t rest = std::accumulate(chunk.begin() + 2, chunk.end(), hsize_t{1}, std::multiplies<>());
+    const hsize_t max_rows = std::max<hsize_t>(1, (hsize_t{1} << 20) / (element * rest));
+    chunk[1] = std::min(chunk[1], max_rows);
+  } else {
+    chunk[0] = std::max<hsize_t>(1, 4096 / element);  // scalar series: a few thousand records per chunk
+  }
+  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
+                     "creating the space of " + name);
+  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
+  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
+  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
+  dataset_ = Handle(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+                    "creating dataset " + name);
+}
+
+void AppendableDataset::append(const void* data, hsize_t row_begin, hsize_t rows, hid_t memory_type) {
+  std::vector<hsize_t> dims{records_ + 1};
+  dims.insert(dims.end(), record_.begin(), record_.end());
+  check(H5Dset_extent(dataset_, dims.data()), "extending " + name_);
+  const Handle file_space(H5Dget_space(dataset_), H5Sclose, "getting the space of " + name_);
+  std::vector<hsize_t> start(dims.size(), 0), count(dims);
+  start[0] = records_;
+  count[0] = 1;
+  hsize_t elements = rows;
+  if (!record_.empty()) {
+    start[1] = row_begin;
+    count[1] = rows;
+    for (std::size_t a = 1; a < record_.size(); ++a) elements *= record_[a];
+  }
+  Handle memory_space;
+  if (elements == 0) {
+    const hsize_t one = 1;
+    memory_space = Handle(H5Screate_simple(1, &one, nullptr), H5Sclose, "creating a memory space");
+    check(H5Sselect_none(memory_space), "selecting nothing");
+    check(H5Sselect_none(file_space), "selecting nothing");
+  } else {
+    memory_space = Handle(H5Screate_simple(1, &elements, nullptr), H5Sclose, "creating a memory space");
+    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+          "selecting rows of " + name_);
+  }
+  const Handle dxpl = collective_transfer();
+  check(H5Dwrite(dataset_, memory_type, memory_space, file_space, dxpl, data), "writing " + name_);
+  ++records_;
+}
+
+}  // namespace rheodem::io::h5

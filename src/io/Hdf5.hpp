@@ -1,0 +1,105 @@
+// Thin RAII layer over the HDF5 C API (parallel build, MPI-IO driver).
+//
+// Every identifier is owned by a Handle that closes it with the matching H5*close; every call that can fail is
+// checked and throws h5::Error naming the operation and the object, so nothing is left open or half-written
+// behind an exception. The HDF5 error stack is not printed (messages come from us).
+#pragma once
+
+#include <hdf5.h>
+#include <mpi.h>
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace rheodem::io::h5 {
+
+class Error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Throws Error("what") when an HDF5 call returned a negative status or identifier.
+inline void check(long long status, const std::string& what) {
+  if (status < 0) throw Error("HDF5: " + what + " failed");
+}
+
+/// Stops HDF5 printing its error stack on failures (once per process).
+void silence_errors();
+
+/// An owned HDF5 identifier.
+class Handle {
+ public:
+  using Closer = herr_t (*)(hid_t);
+  Handle() = default;
+  /// Takes ownership of `id`; throws Error(what) if id < 0.
+  Handle(hid_t id, Closer close, const std::string& what);
+  ~Handle() { reset(); }
+  Handle(Handle&& o) noexcept : id_(o.id_), close_(o.close_) { o.id_ = -1; }
+  Handle& operator=(Handle&& o) noexcept;
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+
+  hid_t get() const { return id_; }
+  operator hid_t() const { return id_; }  // NOLINT: handles are passed to the C API everywhere
+  bool valid() const { return id_ >= 0; }
+  void reset();
+
+ private:
+  hid_t id_ = -1;
+  Closer close_ = nullptr;
+};
+
+/// File access through MPI-IO on `comm` (collective metadata writes).
+Handle parallel_access(MPI_Comm comm);
+/// Creates (truncating) `path` collectively on `comm`.
+Handle create_file(const std::string& path, MPI_Comm comm);
+/// Opens an existing file collectively on `comm`, read-only or read-write. Throws Error naming the file when it
+/// is missing or not an HDF5 file.
+Handle open_file(const std::string& path, MPI_Comm comm, bool writable);
+
+Handle create_group(hid_t parent, const std::string& name);
+Handle open_group(hid_t parent, const std::string& name);
+Handle open_dataset(hid_t parent, const std::string& name);
+bool exists(hid_t parent, const std::string& path);
+
+void write_attribute(hid_t object, const std::string& name, const std::string& value);
+void write_attribute(hid_t object, const std::string& name, std::span<const std::string> values);
+void write_attribute(hid_t object, const std::string& name, std::int64_t value);
+void write_attribute(hid_t object, const std::string& name, double value);
+void write_attribute(hid_t object, const std::string& name, std::span<const int> values);
+
+std::string read_string_attribute(hid_t object, const std::string& name);
+
+/// Collective: a scalar fixed-length string dataset, for texts such as the scene; `writer` is true on one rank.
+void write_string_dataset(hid_t parent, const std::string& name, const std::string& text, bool writer);
+/// Reads a scalar string dataset.
+std::string read_string_dataset(hid_t parent, const std::string& name);
+
+/// Collective transfer property list.
+Handle collective_transfer();
+
+/// A dataset growing along its first axis by whole records, each record of shape `record` (e.g. {N, 3} for one
+/// frame of positions, {} for one scalar). Chunked one record (capped at ~1 MiB) at a time.
+class AppendableDataset {
+ public:
+  AppendableDataset() = default;
+  AppendableDataset(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record);
+
+  /// Collective: appends one record. This rank writes rows [row_begin, row_begin + rows) of the record's first
+  /// axis (all of it for records without axes: then only the rank with rows > 0 writes), from `data` (row-major,
+  /// rows × the rest of the record).
+  void append(const void* data, hsize_t row_begin, hsize_t rows, hid_t memory_type);
+  hsize_t records() const { return records_; }
+
+ private:
+  Handle dataset_;
+  std::vector<hsize_t> record_;
+  hsize_t records_ = 0;
+  std::string name_;
+};
+
+}  // namespace rheodem::io::h5

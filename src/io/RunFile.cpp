@@ -1,0 +1,258 @@
+#include "io/RunFile.hpp"
+
+#include <algorithm>
+#include <cstdlib>
+#include <numeric>
+#include <set>
+
+namespace rheodem::io {
+
+namespace {
+
+#ifndef RHEODEM_VERSION
+#define RHEODEM_VERSION "unknown"
+#endif
+
+std::vector<double> allgather(MPI_Comm comm, const std::vector<double>& mine) {
+  int size = 1;
+  MPI_Comm_size(comm, &size);
+  int n = static_cast<int>(mine.size());
+  std::vector<int> counts(static_cast<std::size_t>(size)), offsets(static_cast<std::size_t>(size), 0);
+  MPI_Allgather(&n, 1, MPI_INT, counts.data(), 1, MPI_INT, comm);
+  std::partial_sum(counts.begin(), counts.end() - 1, offsets.begin() + 1);
+  std::vector<double> all(static_cast<std::size_t>(offsets.back() + counts.back()));
+  MPI_Allgatherv(mine.data(), n, MPI_DOUBLE, all.data(), counts.data(), offsets.data(), MPI_DOUBLE, comm);
+  return all;
+}
+
+}  // namespace
+
+RunFile::Series RunFile::make_series(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record) {
+  const h5::Handle group = h5::create_group(parent, name);
+  Series s;
+  s.step = h5::AppendableDataset(group, "step", H5T_STD_I64LE, {});
+  s.time = h5::AppendableDataset(group, "time", H5T_IEEE_F64LE, {});
+  s.value = h5::AppendableDataset(group, "value", type, std::move(record));
+  return s;
+}
+
+void RunFile::append_time(Series& s, std::int64_t step, double time) {
+  const hsize_t mine = rank_ == 0 ? 1 : 0;
+  s.step.append(&step, 0, mine, H5T_NATIVE_INT64);
+  s.time.append(&time, 0, mine, H5T_NATIVE_DOUBLE);
+}
+
+RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info)
+    : comm_(comm), path_(path), observables_every_(std::max<std::int64_t>(1, info.observables_every)) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+
+  // The id table: every id once, ascending. Exchanged as doubles (exact up to 2^53).
+  std::vector<double> mine;
+  for (std::size_t i = 0; i < store.n_owned(); ++i) mine.push_back(static_cast<double>(store.id[i]));
+  for (const double id : allgather(comm_, mine)) ids_.push_back(static_cast<std::int64_t>(id));
+  std::sort(ids_.begin(), ids_.end());
+  if (std::adjacent_find(ids_.begin(), ids_.end()) != ids_.end())
+    throw h5::Error(path + ": particle ids are not unique");
+  const std::size_t n = ids_.size();
+  row_begin_ = n * static_cast<std::size_t>(rank_) / static_cast<std::size_t>(size_);
+  row_end_ = n * static_cast<std::size_t>(rank_ + 1) / static_cast<std::size_t>(size_);
+  const hsize_t rows = row_end_ - row_begin_;
+
+  file_ = h5::create_file(path, comm_);
+
+  {  // h5md/: the H5MD version, author and creating program
+    const h5::Handle h5md = h5::create_group(file_, "h5md");
+    const int version[2] = {1, 1};
+    h5::write_attribute(h5md, "version", std::span<const int>(version));
+    const h5::Handle author = h5::create_group(h5md, "author");
+    const char* user = std::getenv("USER");
+    h5::write_attribute(author, "name", std::string(user && *user ? user : "unknown"));
+    const h5::Handle creator = h5::create_group(h5md, "creator");
+    h5::write_attribute(creator, "name", std::string("rheodem"));
+    h5::write_attribute(creator, "version", std::string(RHEODEM_VERSION));
+  }
+  {  // parameters/: the scene as given and as resolved, and how the run was made
+    const h5::Handle parameters = h5::create_group(file_, "parameters");
+    h5::write_string_dataset(parameters, "scene", info.scene_text, rank_ == 0);
+    h5::write_string_dataset(parameters, "scene_resolved", info.scene_resolved, rank_ == 0);
+    h5::write_attribute(parameters, "scene_file", info.scene_file);
+    h5::write_attribute(parameters, "rheodem_version", std::string(RHEODEM_VERSION));
+    h5::write_attribute(parameters, "ranks", static_cast<std::int64_t>(size_));
+    h5::write_attribute(parameters, "dt", info.dt);
+    h5::write_attribute(parameters, "trajectory_every", info.trajectory_every);
+    h5::write_attribute(parameters, "observables_every", observables_every_);
+  }
+
+  const h5::Handle particles = h5::create_group(file_, "particles");
+  const h5::Handle all = h5::create_group(particles, "all");
+  {
+    const h5::Handle box = h5::create_group(all, "box");
+    h5::write_attribute(box, "dimension", std::int64_t{3});
+    const std::string periodic[3] = {"periodic", "periodic", "periodic"};
+    h5::write_attribute(box, "boundary", std::span<const std::string>(periodic));
+    box_ = make_series(box, "edges", H5T_IEEE_F64LE, {3, 3});
+  }
+  position_ = make_series(all, "position", H5T_IEEE_F64LE, {n, 3});
+  image_ = make_series(all, "image", H5T_STD_I32LE, {n, 3});
+  velocity_ = make_series(all, "velocity", H5T_IEEE_F64LE, {n, 3});
+  omega_ = make_series(all, "angular_velocity", H5T_IEEE_F64LE, {n, 3});
+  force_ = make_series(all, "force", H5T_IEEE_F64LE, {n, 3});
+
+  // Time-independent: id, diameter and species (index of the diameter among the distinct diameters, ascending).
+  const std::vector<double> fixed = to_writers(
+      store, 1, [](const core::ParticleStore& s, std::size_t i, double* out) { out[0] = 2.0 * s.radius[i]; });
+  const std::vector<double> every_diameter = allgather(comm_, fixed);
+  std::set<double> distinct(every_diameter.begin(), every_diameter.end());
+  const std::vector<double> sizes(distinct.begin(), distinct.end());
+  std::vector<std::int32_t> species(rows);
+  std::vector<std::int64_t> id_rows(ids_.begin() + static_cast<std::ptrdiff_t>(row_begin_),
+                                    ids_.begin() + static_cast<std::ptrdiff_t>(row_end_));
+  for (std::size_t k = 0; k < rows; ++k)
+    species[k] = static_cast<std::int32_t>(std::lower_bound(sizes.begin(), sizes.end(), fixed[k]) - sizes.begin());
+  auto write_fixed = [&](const char* name, hid_t file_type, hid_t memory_type, const void* data) {
+    // Plain [N] datasets (H5MD time-independent data), each rank its rows.
+    const hsize_t dims = n;
+    const h5::Handle space(H5Screate_simple(1, &dims, nullptr), H5Sclose, "creating the space of " + std::string(name));
+    const h5::Handle set(H5Dcreate2(all, name, file_type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
+                         "creating dataset " + std::string(name));
+    const h5::Handle file_space(H5Dget_space(set), H5Sclose, "getting a dataset space");
+    const hsize_t start = row_begin_, count = rows;
+    const hsize_t memory_rows = std::max<hsize_t>(rows, 1);
+    const h5::Handle memory(H5Screate_simple(1, &memory_rows, nullptr), H5Sclose, "creating a memory space");
+    if (rows == 0) {
+      h5::check(H5Sselect_none(file_space), "selecting nothing");
+      h5::check(H5Sselect_none(memory), "selecting nothing");
+    } else {
+      h5::check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, &start, nullptr, &count, nullptr),
+                "selecting rows of " + std::string(name));
+    }
+    const h5::Handle dxpl = h5::collective_transfer();
+    h5::check(H5Dwrite(set, memory_type, memory, file_space, dxpl, data), "writing " + std::string(name));
+  };
+  write_fixed("id", H5T_STD_I64LE, H5T_NATIVE_INT64, id_rows.data());
+  write_fixed("diameter", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, fixed.data());
+  write_fixed("species", H5T_STD_I32LE, H5T_NATIVE_INT32, species.data());
+
+  const h5::Handle observables = h5::create_group(file_, "observables");
+  stress_contact_ = make_series(observables, "stress_contact", H5T_IEEE_F64LE, {3, 3});
+  stress_fluid_ = make_series(observables, "stress_fluid", H5T_IEEE_F64LE, {3, 3});
+  stress_kinetic_ = make_series(observables, "stress_kinetic", H5T_IEEE_F64LE, {3, 3});
+  stress_total_ = make_series(observables, "stress_total", H5T_IEEE_F64LE, {3, 3});
+  strain_ = make_series(observables, "strain", H5T_IEEE_F64LE, {});
+  contacts_ = make_series(observables, "contacts", H5T_STD_I64LE, {});
+  lubricated_ = make_series(observables, "lubricated_pairs", H5T_STD_I64LE, {});
+  flush();
+}
+
+int RunFile::writer_of(std::size_t row) const {
+  // rank r writes [N r / P, N (r+1) / P): the r with N r / P <= row < N (r+1) / P
+  const std::size_t n = ids_.size(), p = static_cast<std::size_t>(size_);
+  return static_cast<int>(((row + 1) * p - 1) / n);
+}
+
+template <class Pack>
+std::vector<double> RunFile::to_writers(const core::ParticleStore& store, std::size_t width, Pack pack) {
+  const std::size_t record = width + 1;
+  std::vector<int> send_counts(static_cast<std::size_t>(size_), 0);
+  std::vector<std::size_t> row_of(store.n_owned());
+  std::vector<int> dest(store.n_owned());
+  for (std::size_t i = 0; i < store.n_owned(); ++i) {
+    row_of[i] = static_cast<std::size_t>(std::lower_bound(ids_.begin(), ids_.end(), store.id[i]) - ids_.begin());
+    if (row_of[i] >= ids_.size() || ids_[row_of[i]] != store.id[i])
+      throw h5::Error(path_ + ": particle " + std::to_string(store.id[i]) + " was not there when the file was made");
+    dest[i] = writer_of(row_of[i]);
+    send_counts[static_cast<std::size_t>(dest[i])] += static_cast<int>(record);
+  }
+  std::vector<int> send_offsets(static_cast<std::size_t>(size_), 0), recv_counts(static_cast<std::size_t>(size_)),
+      recv_offsets(static_cast<std::size_t>(size_), 0);
+  std::partial_sum(send_counts.begin(), send_counts.end() - 1, send_offsets.begin() + 1);
+  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
+  std::partial_sum(recv_counts.begin(), recv_counts.end() - 1, recv_offsets.begin() + 1);
+  std::vector<double> send(static_cast<std::size_t>(send_offsets.back() + send_counts.back()));
+  std::vector<int> fill(send_offsets);
+  for (std::size_t i = 0; i < store.n_owned(); ++i) {
+    double* p = &send[static_cast<std::size_t>(fill[static_cast<std::size_t>(dest[i])])];
+    p[0] = static_cast<double>(row_of[i]);
+    pack(store, i, p + 1);
+    fill[static_cast<std::size_t>(dest[i])] += static_cast<int>(record);
+  }
+  std::vector<double> received(static_cast<std::size_t>(recv_offsets.back() + recv_counts.back()));
+  MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, received.data(), recv_counts.data(),
+                recv_offsets.data(), MPI_DOUBLE, comm_);
+  const std::size_t rows = row_end_ - row_begin_;
+  if (received.size() != rows * record)
+    throw h5::Error(path_ + ": " + std::to_string(received.size() / record) + " particles arrived for " +
+                    std::to_string(rows) + " rows (particles lost or duplicated?)");
+  std::vector<double> out(rows * width);
+  for (std::size_t r = 0; r < rows; ++r) {
+    const double* p = &received[r * record];
+    const auto row = static_cast<std::size_t>(p[0]) - row_begin_;
+    std::copy(p + 1, p + record, &out[row * width]);
+  }
+  return out;
+}
+
+void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store) {
+  constexpr std::size_t kWidth = 15;  // x, image, v, ω, f
+  const std::vector<double> rows =
+      to_writers(store, kWidth, [](const core::ParticleStore& s, std::size_t i, double* out) {
+        const core::Vec3 fields[5] = {
+            s.x[i],
+            {static_cast<double>(s.image[i].x), static_cast<double>(s.image[i].y), static_cast<double>(s.image[i].z)},
+            s.v[i],
+            s.omega[i],
+            s.force[i]};
+        for (const core::Vec3& f : fields) *out++ = f.x, *out++ = f.y, *out++ = f.z;
+      });
+  const std::size_t n = row_end_ - row_begin_;
+  std::vector<double> field(3 * n);
+  std::vector<std::int32_t> image(3 * n);
+  auto column = [&](std::size_t first) {
+    for (std::size_t r = 0; r < n; ++r)
+      for (std::size_t a = 0; a < 3; ++a) field[3 * r + a] = rows[r * kWidth + first + a];
+    return field.data();
+  };
+  for (std::size_t r = 0; r < n; ++r)
+    for (std::size_t a = 0; a < 3; ++a) image[3 * r + a] = static_cast<std::int32_t>(rows[r * kWidth + 3 + a]);
+
+  // Box vectors as rows: a = (Lx, 0, 0), b = (xy, Ly, 0), c = (0, 0, Lz) (H5MD "edges" as a D × D matrix).
+  const core::Vec3 l = box.lengths();
+  const double edges[9] = {l.x, 0.0, 0.0, box.tilt(), l.y, 0.0, 0.0, 0.0, l.z};
+  append_time(box_, step, time);
+  box_.value.append(edges, 0, rank_ == 0 ? 3 : 0, H5T_NATIVE_DOUBLE);
+  for (Series* s : {&position_, &image_, &velocity_, &omega_, &force_}) append_time(*s, step, time);
+  position_.value.append(column(0), row_begin_, n, H5T_NATIVE_DOUBLE);
+  image_.value.append(image.data(), row_begin_, n, H5T_NATIVE_INT32);
+  velocity_.value.append(column(6), row_begin_, n, H5T_NATIVE_DOUBLE);
+  omega_.value.append(column(9), row_begin_, n, H5T_NATIVE_DOUBLE);
+  force_.value.append(column(12), row_begin_, n, H5T_NATIVE_DOUBLE);
+  ++frames_;
+}
+
+void RunFile::write_observables(std::span<const core::StressSample> samples) {
+  const hsize_t rows = rank_ == 0 ? 3 : 0, one = rank_ == 0 ? 1 : 0;
+  for (; samples_written_ < samples.size(); ++samples_written_) {
+    const core::StressSample& s = samples[samples_written_];
+    if (s.step % observables_every_ != 0) continue;
+    const core::Tensor3 total = s.total();
+    const std::pair<Series*, const core::Tensor3*> tensors[4] = {{&stress_contact_, &s.contact},
+                                                                 {&stress_fluid_, &s.fluid},
+                                                                 {&stress_kinetic_, &s.kinetic},
+                                                                 {&stress_total_, &total}};
+    for (const auto& [series, tensor] : tensors) {
+      append_time(*series, s.step, s.time);
+      series->value.append(tensor->t.data(), 0, rows, H5T_NATIVE_DOUBLE);
+    }
+    for (Series* series : {&strain_, &contacts_, &lubricated_}) append_time(*series, s.step, s.time);
+    strain_.value.append(&s.strain, 0, one, H5T_NATIVE_DOUBLE);
+    contacts_.value.append(&s.contacts, 0, one, H5T_NATIVE_INT64);
+    lubricated_.value.append(&s.lubricated, 0, one, H5T_NATIVE_INT64);
+  }
+}
+
+void RunFile::flush() {
+  h5::check(H5Fflush(file_, H5F_SCOPE_GLOBAL), "flushing " + path_);
+}
+
+}  // namespace rheodem::io

@@ -1,0 +1,77 @@
+// The run's HDF5 file, DIR/run.h5, laid out after H5MD 1.1 and written collectively by all ranks (MPI-IO, each
+// rank its own hyperslab, no gather to one rank). The schema is in docs/output.md.
+//
+// Frames are stored in global-id order whatever the rank count: at every frame the particles are redistributed
+// (one MPI_Alltoallv) so that rank r holds the contiguous id-ordered rows [N r / P, N (r+1) / P) and writes them as
+// one hyperslab. Files written on different rank counts therefore compare row by row.
+#pragma once
+
+#include <mpi.h>
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "core/Box.hpp"
+#include "core/ParticleStore.hpp"
+#include "core/Simulation.hpp"
+#include "io/Hdf5.hpp"
+
+namespace rheodem::io {
+
+struct RunFileInfo {
+  std::string scene_text;      ///< the scene as given (with its --set overrides)
+  std::string scene_resolved;  ///< every key as used (resolved_scene_toml)
+  std::string scene_file;
+  double dt = 0.0;
+  std::int64_t trajectory_every = 0;
+  std::int64_t observables_every = 0;
+};
+
+class RunFile {
+ public:
+  /// Collective: creates `path` (replacing any earlier file) with the H5MD layout for the owned particles of
+  /// `store` on every rank; their ids fix the row order for the whole run.
+  RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info);
+
+  /// Collective: one trajectory frame (positions, images, velocities, angular velocities, forces, box).
+  void write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store);
+  /// Collective: appends the stress samples (identical on every rank) not yet written whose step is a multiple of
+  /// the observables interval.
+  void write_observables(std::span<const core::StressSample> samples);
+  /// Collective: pushes everything written so far to the file.
+  void flush();
+
+  std::int64_t frames() const { return frames_; }
+  const std::string& path() const { return path_; }
+
+ private:
+  struct Series {  // one H5MD time-dependent element: step, time, value
+    h5::AppendableDataset step, time, value;
+  };
+  Series make_series(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record);
+  void append_time(Series& s, std::int64_t step, double time);
+
+  MPI_Comm comm_;
+  int rank_ = 0, size_ = 1;
+  std::string path_;
+  h5::Handle file_;
+  std::vector<std::int64_t> ids_;  ///< all particle ids, ascending: row k holds ids_[k]
+  std::size_t row_begin_ = 0, row_end_ = 0;
+  std::int64_t observables_every_ = 1;
+  std::int64_t frames_ = 0;
+  std::size_t samples_written_ = 0;
+
+  Series box_, position_, image_, velocity_, omega_, force_;
+  Series stress_contact_, stress_fluid_, stress_kinetic_, stress_total_, strain_, contacts_, lubricated_;
+
+  /// Rank that writes row `row`.
+  int writer_of(std::size_t row) const;
+  /// Sends each owned particle's record (row, then `width` values from pack) to the writer of its row; returns
+  /// this rank's rows in order, `width` values each.
+  template <class Pack>
+  std::vector<double> to_writers(const core::ParticleStore& store, std::size_t width, Pack pack);
+};
+
+}  // namespace rheodem::io

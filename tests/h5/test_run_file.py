@@ -1,0 +1,180 @@
+#!/usr/bin/python3
+"""run.h5 written on 1, 2 and 3 ranks: identical frames, and every row of the schema in docs/output.md present.
+
+  /usr/bin/python3 tests/h5/test_run_file.py RHEODEM DOCS_OUTPUT_MD WORKDIR
+
+Runs a small lubricated, frictional, sheared scene with parallel.deterministic = true (bit-identical on any rank
+count) on 1, 2 and 3 ranks, then checks with h5py (the reader users have): the frames agree bit for bit, the
+schema table's paths, shapes and types hold, the stress records match stress.csv, the frame steps follow the
+cadence, and the resolved scene names the dt that was used. Exit status 1 with a list of failures otherwise.
+"""
+import csv
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+
+RANKS = (1, 2, 3)
+STEPS, EVERY = 600, 150
+SCENE = """
+[particles]
+count = 400
+[packing]
+phi = 0.56
+[fluid]
+eta_hat = 2e-3
+[shear]
+gammadot_hat = 0.01
+[run]
+steps = %d
+sample_every = 25
+progress_seconds = 0
+[parallel]
+deterministic = true
+[output]
+trajectory_every = %d
+observables_every = 50
+""" % (STEPS, EVERY)
+
+
+def run(rheodem, scene, ranks, out):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    # one override, so that parameters/scene is seen to list them
+    cmd = ["mpiexec", "-n", str(ranks), rheodem, "run", scene, "--out", out, "--set", "particles.seed=3"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    if r.returncode != 0:
+        sys.exit(f"rheodem failed on {ranks} ranks ({r.returncode}):\n{' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
+
+
+def schema_rows(doc):
+    rows = []
+    for line in open(doc, encoding="utf-8"):
+        m = re.match(r"\|\s*`(/[^`]*)`\s*\|\s*([^|]+?)\s*\|\s*([^|]+?)\s*\|", line)
+        if m:
+            rows.append(m.groups())
+    return rows
+
+
+def check_schema(f, rows, n, frames, records, failures):
+    sizes = {"F": frames, "N": n, "S": records}
+    types = {"float64": np.float64, "int64": np.int64, "int32": np.int32}
+    for path, shape, kind in rows:
+        if path not in f:
+            failures.append(f"schema: {path} missing")
+            continue
+        obj = f[path]
+        if shape == "group":
+            if not isinstance(obj, h5py.Group):
+                failures.append(f"schema: {path} is not a group")
+            continue
+        if not isinstance(obj, h5py.Dataset):
+            failures.append(f"schema: {path} is not a dataset")
+            continue
+        want = () if shape == "scalar" else tuple(sizes[p] if p in sizes else int(p) for p in shape.split("×"))
+        if obj.shape != want:
+            failures.append(f"schema: {path} has shape {obj.shape}, the schema says {want} ({shape})")
+        if kind == "string":
+            if obj.dtype.kind != "S":
+                failures.append(f"schema: {path} is {obj.dtype}, not a string")
+        elif obj.dtype != types[kind]:
+            failures.append(f"schema: {path} is {obj.dtype}, the schema says {kind}")
+
+
+def main():
+    rheodem, doc, work = sys.argv[1:4]
+    shutil.rmtree(work, ignore_errors=True)
+    os.makedirs(work)
+    scene = os.path.join(work, "scene.toml")
+    with open(scene, "w") as fh:
+        fh.write(SCENE)
+    failures = []
+    files = {}
+    for r in RANKS:
+        out = os.path.join(work, f"ranks{r}")
+        run(rheodem, scene, r, out)
+        files[r] = h5py.File(os.path.join(out, "run.h5"), "r")
+
+    rows = schema_rows(doc)
+    if len(rows) < 20:
+        failures.append(f"schema: only {len(rows)} rows read from {doc}")
+    frames = STEPS // EVERY + 1
+    ref = files[1]
+    n = ref["particles/all/id"].shape[0]
+    records = ref["observables/stress_total/value"].shape[0]
+    for r, f in files.items():
+        check_schema(f, rows, n, frames, records, failures)
+        if f["parameters"].attrs["ranks"] != r:
+            failures.append(f"{r} ranks: parameters.ranks = {f['parameters'].attrs['ranks']}")
+    if n != 400:
+        failures.append(f"{n} particle rows, expected 400")
+    if not np.all(np.diff(ref["particles/all/id"][()]) > 0):
+        failures.append("ids are not ascending")
+
+    steps = ref["particles/all/position/step"][()]
+    if list(steps) != list(range(0, STEPS + 1, EVERY)):
+        failures.append(f"frame steps {list(steps)}, expected every {EVERY} from 0 to {STEPS}")
+    obs_steps = ref["observables/stress_total/step"][()]
+    if list(obs_steps) != list(range(50, STEPS + 1, 50)):
+        failures.append(f"stress record steps {list(obs_steps)}, expected every 50")
+
+    # Identical frames whatever the rank count (deterministic summation).
+    datasets = ["particles/all/" + p + "/value" for p in
+                ("position", "image", "velocity", "angular_velocity", "force", "box/edges")]
+    datasets += ["particles/all/id", "particles/all/diameter", "particles/all/species", "observables/contacts/value",
+                 "observables/lubricated_pairs/value"]
+    for r, f in files.items():
+        for d in datasets:
+            a, b = ref[d][()], f[d][()]
+            if a.shape != b.shape or not np.array_equal(a, b):
+                diff = np.abs(a - b).max() if a.shape == b.shape else "shape"
+                failures.append(f"{r} ranks: {d} differs from 1 rank (max |diff| {diff})")
+        # The stress is a sum over ranks (MPI_Allreduce): its rounding depends on the grouping, nothing else.
+        for d in ("observables/stress_total/value", "observables/stress_contact/value"):
+            a, b = ref[d][()], f[d][()]
+            scale = np.abs(a).max()
+            if a.shape != b.shape or not np.all(np.abs(a - b) <= 1e-12 * scale):
+                failures.append(f"{r} ranks: {d} differs from 1 rank beyond round-off of the rank sum")
+
+    # The stress records are the samples of stress.csv at the observables cadence.
+    with open(os.path.join(work, "ranks2", "stress.csv")) as fh:
+        table = [row for row in csv.DictReader(line for line in fh if not line.startswith("#"))]
+    by_step = {int(row["step"]): row for row in table}
+    total = files[2]["observables/stress_total/value"][()]
+    for k, s in enumerate(files[2]["observables/stress_total/step"][()]):
+        row = by_step.get(int(s))
+        if row is None:
+            failures.append(f"stress record at step {s} not in stress.csv")
+            continue
+        xy = float(row["contact_xy"]) + float(row["fluid_xy"]) + float(row["kinetic_xy"])
+        if not np.isclose(total[k, 0, 1], xy, rtol=1e-12, atol=1e-300):
+            failures.append(f"step {s}: stress_total xy {total[k, 0, 1]} vs stress.csv {xy}")
+
+    resolved = ref["parameters/scene_resolved"][()].decode()
+    dt = ref["parameters"].attrs["dt"]
+    m = re.search(r"^dt = (\S+)$", resolved, re.M)
+    if not m or float(m.group(1)) != dt:
+        failures.append(f"scene_resolved does not give the dt used ({dt})")
+    if "trajectory_every = 150" not in resolved:
+        failures.append("scene_resolved does not give output.trajectory_every = 150")
+    if "--set particles.seed=3" not in ref["parameters/scene"][()].decode():
+        failures.append("parameters/scene does not list the --set overrides")
+    if tuple(ref["h5md"].attrs["version"]) != (1, 1):
+        failures.append(f"h5md version {ref['h5md'].attrs['version']}")
+
+    for f in files.values():
+        f.close()
+    if failures:
+        print("FAILED:\n  " + "\n  ".join(failures))
+        return 1
+    print(f"run.h5 on {RANKS} ranks: {frames} identical frames of {n} particles, {records} stress records, "
+          f"{len(rows)} schema rows checked")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
