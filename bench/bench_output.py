@@ -1,0 +1,81 @@
+#!/usr/bin/python3
+"""Cost of writing run.h5: N = 30 000, one trajectory frame every 1000 steps, against no trajectory.
+
+  /usr/bin/python3 bench/bench_output.py                 # 1 rank, 3 repeats
+  /usr/bin/python3 bench/bench_output.py --ranks 2 --repeat 5
+
+The same sheared state (phi 0.5, eta_hat 2.15e-3, gammadot_hat 1e-3, dt 0.02) runs --steps steps with
+output.trajectory_every = 0 and = 1000, alternating, each --repeat times. Printed: median wall ms/step of each,
+the overhead (with / without − 1), the output timer of the run with frames (the frame writes, plus the final
+CSV and JSON files) as a fraction of its wall time, and the size of run.h5. Target (issue "Parallel HDF5 output"): overhead < 3%.
+"""
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+           OMPI_MCA_rmaps_base_oversubscribe="1",
+           OMPI_MCA_btl_vader_single_copy_mechanism=os.environ.get("OMPI_MCA_btl_vader_single_copy_mechanism",
+                                                                   "none"))
+
+
+def rheodem(args, ranks, scene, sets, out):
+    cmd = ["mpiexec", "-n", str(ranks), args.rheodem, "run", scene, "--out", out, "--set", "run.progress_seconds=0"]
+    for s in sets:
+        cmd += ["--set", s]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
+    if r.returncode != 0:
+        sys.exit(f"failed ({r.returncode}): {' '.join(cmd)}\n{r.stderr[-2000:]}")
+    with open(os.path.join(out, "summary.json")) as f:
+        return json.load(f)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
+    ap.add_argument("--n", type=int, default=30000)
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--every", type=int, default=1000)
+    ap.add_argument("--ranks", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    work = tempfile.mkdtemp(prefix="rheodem-output-")
+    prep = os.path.join(work, "prep")
+    rheodem(args, 1, os.path.join(ROOT, "scenes", "default.toml"),
+            [f"particles.count={args.n}", "fluid.eta_hat=2.15e-3", "shear.gammadot_hat=1e-3", "run.dt=0.02",
+             "run.strain=0.05", "run.discard_strain=0", "output.trajectory_every=0"], prep)
+    state = os.path.join(prep, "final_state.csv")
+    with open(state) as f:
+        fields = dict(kv.split("=") for kv in f.readline()[1:].split() if "=" in kv)
+    base = [f"initial.file={state}", f"box.lengths=[{fields['lx']},{fields['ly']},{fields['lz']}]",
+            f"box.strain={fields['strain']}", "fluid.eta_hat=2.15e-3", "shear.gammadot_hat=1e-3", "run.dt=0.02",
+            f"run.steps={args.steps}"]
+    times = {0: [], args.every: []}
+    output_share, size = [], 0
+    for _ in range(args.repeat):
+        for every in times:
+            out = os.path.join(work, f"e{every}")
+            s = rheodem(args, args.ranks, os.path.join(HERE, "bench-base.toml"),
+                        base + [f"output.trajectory_every={every}"], out)
+            times[every].append(1e3 * s["wall_seconds"] / s["steps"])
+            if every:
+                output_share.append(s["timers_seconds"]["output"] / s["wall_seconds"])
+                size = os.path.getsize(os.path.join(out, "run.h5"))
+    none, with_frames = statistics.median(times[0]), statistics.median(times[args.every])
+    frames = args.steps // args.every + 1
+    print(f"# N = {args.n}, {args.ranks} rank(s), {args.steps} steps, median of {args.repeat}")
+    print("| trajectory | ms/step | overhead | output timer / wall | run.h5 |")
+    print("|---|---|---|---|---|")
+    print(f"| none | {none:.3f} | - | - | - |")
+    print(f"| every {args.every} steps ({frames} frames) | {with_frames:.3f} | {with_frames / none - 1:+.2%} | "
+          f"{statistics.median(output_share):.2%} | {size / 2**20:.1f} MiB |")
+
+
+if __name__ == "__main__":
+    main()
