@@ -6,8 +6,8 @@
 
 The same sheared state (phi 0.5, eta_hat 2.15e-3, gammadot_hat 1e-3, dt 0.02) runs --steps steps with
 output.trajectory_every = 0 and = 1000, alternating, each --repeat times. Printed: median wall ms/step of each,
-the overhead (with / without − 1), the output timer of the run with frames (the frame writes, plus the final
-CSV and JSON files) as a fraction of its wall time, and the size of run.h5. Target (issue "Parallel HDF5 output"): overhead < 3%.
+the overhead (with / without − 1), the time spent writing frames (summary.json run_file.frame_seconds) as a
+fraction of the wall time of the run with frames, and the size of run.h5. Target (issue "Parallel HDF5 output"): overhead < 3%.
 """
 import argparse
 import json
@@ -65,12 +65,12 @@ def main():
                         base + [f"output.trajectory_every={every}"], out)
             times[every].append(1e3 * s["wall_seconds"] / s["steps"])
             if every:
-                output_share.append(s["timers_seconds"]["output"] / s["wall_seconds"])
+                output_share.append(s["run_file"]["frame_seconds"] / s["wall_seconds"])
                 size = os.path.getsize(os.path.join(out, "run.h5"))
     none, with_frames = statistics.median(times[0]), statistics.median(times[args.every])
     frames = args.steps // args.every + 1
     print(f"# N = {args.n}, {args.ranks} rank(s), {args.steps} steps, median of {args.repeat}")
-    print("| trajectory | ms/step | overhead | output timer / wall | run.h5 |")
+    print("| trajectory | ms/step | overhead | frame writes / wall | run.h5 |")
     print("|---|---|---|---|---|")
     print(f"| none | {none:.3f} | - | - | - |")
     print(f"| every {args.every} steps ({frames} frames) | {with_frames:.3f} | {with_frames / none - 1:+.2%} | "

@@ -172,12 +172,15 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   file_info.trajectory_every = trajectory_every;
   file_info.observables_every = scene.observables_interval();
   io::RunFile run_file(mpi.comm(), path("run.h5"), sim.store(), file_info);
+  double frame_seconds = 0.0;
   auto write_frame = [&]() {
     const auto t0 = Clock::now();
     run_file.write_frame(sim.step_count(), sim.time(), sim.box(), sim.store());
     run_file.write_observables(sim.samples());
     run_file.flush();
-    sim.timers().output += std::chrono::duration<double>(Clock::now() - t0).count();
+    const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
+    sim.timers().output += spent;
+    frame_seconds += spent;
   };
   if (trajectory_every > 0) write_frame();
   if (root) {
@@ -272,6 +275,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   }
   sim.timers().output += std::chrono::duration<double>(Clock::now() - output_start).count();
   report.timers = sim.timers();
+  report.run_file_frames = run_file.frames();
+  report.run_file_seconds = frame_seconds;
   if (root) io::write_summary_json(path("summary.json"), scene, report);
 
   if (root) {

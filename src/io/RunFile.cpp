@@ -152,11 +152,13 @@ int RunFile::writer_of(std::size_t row) const {
 }
 
 template <class Pack>
-std::vector<double> RunFile::to_writers(const core::ParticleStore& store, std::size_t width, Pack pack) {
+const std::vector<double>& RunFile::to_writers(const core::ParticleStore& store, std::size_t width, Pack pack) {
   const std::size_t record = width + 1;
   std::vector<int> send_counts(static_cast<std::size_t>(size_), 0);
-  std::vector<std::size_t> row_of(store.n_owned());
-  std::vector<int> dest(store.n_owned());
+  std::vector<std::size_t>& row_of = row_of_;
+  std::vector<int>& dest = dest_;
+  row_of.resize(store.n_owned());
+  dest.resize(store.n_owned());
   for (std::size_t i = 0; i < store.n_owned(); ++i) {
     row_of[i] = static_cast<std::size_t>(std::lower_bound(ids_.begin(), ids_.end(), store.id[i]) - ids_.begin());
     if (row_of[i] >= ids_.size() || ids_[row_of[i]] != store.id[i])
@@ -169,7 +171,8 @@ std::vector<double> RunFile::to_writers(const core::ParticleStore& store, std::s
   std::partial_sum(send_counts.begin(), send_counts.end() - 1, send_offsets.begin() + 1);
   MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
   std::partial_sum(recv_counts.begin(), recv_counts.end() - 1, recv_offsets.begin() + 1);
-  std::vector<double> send(static_cast<std::size_t>(send_offsets.back() + send_counts.back()));
+  std::vector<double>& send = send_;
+  send.resize(static_cast<std::size_t>(send_offsets.back() + send_counts.back()));
   std::vector<int> fill(send_offsets);
   for (std::size_t i = 0; i < store.n_owned(); ++i) {
     double* p = &send[static_cast<std::size_t>(fill[static_cast<std::size_t>(dest[i])])];
@@ -177,20 +180,21 @@ std::vector<double> RunFile::to_writers(const core::ParticleStore& store, std::s
     pack(store, i, p + 1);
     fill[static_cast<std::size_t>(dest[i])] += static_cast<int>(record);
   }
-  std::vector<double> received(static_cast<std::size_t>(recv_offsets.back() + recv_counts.back()));
+  std::vector<double>& received = received_;
+  received.resize(static_cast<std::size_t>(recv_offsets.back() + recv_counts.back()));
   MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, received.data(), recv_counts.data(),
                 recv_offsets.data(), MPI_DOUBLE, comm_);
   const std::size_t rows = row_end_ - row_begin_;
   if (received.size() != rows * record)
     throw h5::Error(path_ + ": " + std::to_string(received.size() / record) + " particles arrived for " +
                     std::to_string(rows) + " rows (particles lost or duplicated?)");
-  std::vector<double> out(rows * width);
+  rows_.resize(rows * width);
   for (std::size_t r = 0; r < rows; ++r) {
     const double* p = &received[r * record];
     const auto row = static_cast<std::size_t>(p[0]) - row_begin_;
-    std::copy(p + 1, p + record, &out[row * width]);
+    std::copy(p + 1, p + record, &rows_[row * width]);
   }
-  return out;
+  return rows_;
 }
 
 void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store) {
@@ -206,8 +210,10 @@ void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, 
         for (const core::Vec3& f : fields) *out++ = f.x, *out++ = f.y, *out++ = f.z;
       });
   const std::size_t n = row_end_ - row_begin_;
-  std::vector<double> field(3 * n);
-  std::vector<std::int32_t> image(3 * n);
+  std::vector<double>& field = field_;
+  std::vector<std::int32_t>& image = image_rows_;
+  field.resize(3 * n);
+  image.resize(3 * n);
   auto column = [&](std::size_t first) {
     for (std::size_t r = 0; r < n; ++r)
       for (std::size_t a = 0; a < 3; ++a) field[3 * r + a] = rows[r * kWidth + first + a];

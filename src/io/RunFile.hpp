@@ -69,9 +69,15 @@ class RunFile {
   /// Rank that writes row `row`.
   int writer_of(std::size_t row) const;
   /// Sends each owned particle's record (row, then `width` values from pack) to the writer of its row; returns
-  /// this rank's rows in order, `width` values each.
+  /// this rank's rows in order, `width` values each (a buffer reused from frame to frame).
   template <class Pack>
-  std::vector<double> to_writers(const core::ParticleStore& store, std::size_t width, Pack pack);
+  const std::vector<double>& to_writers(const core::ParticleStore& store, std::size_t width, Pack pack);
+
+  // Per-frame buffers, kept: fresh multi-MB allocations per frame cost more in page faults than the write itself.
+  std::vector<double> send_, received_, rows_, field_;
+  std::vector<std::int32_t> image_rows_;
+  std::vector<std::size_t> row_of_;
+  std::vector<int> dest_;
 };
 
 }  // namespace rheodem::io

@@ -105,6 +105,10 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("comm", r.timers.comm)
       .value("output", r.timers.output)
       .end_object();
+  json.begin_object("run_file")
+      .value("frames", r.run_file_frames)
+      .value("frame_seconds", r.run_file_seconds)
+      .end_object();
   json.value("neighbor_rebuilds", r.rebuilds);
   json.value("neighbor_pairs_per_particle", r.neighbor_pairs_per_particle);
   json.value("ranks", static_cast<std::int64_t>(r.ranks));
