@@ -10,30 +10,15 @@ the overhead (with / without − 1), the time spent writing frames (summary.json
 fraction of the wall time of the run with frames, and the size of run.h5. Target (issue "Parallel HDF5 output"): overhead < 3%.
 """
 import argparse
-import json
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1",
-           OMPI_MCA_btl_vader_single_copy_mechanism=os.environ.get("OMPI_MCA_btl_vader_single_copy_mechanism",
-                                                                   "none"))
-
-
-def rheodem(args, ranks, scene, sets, out):
-    cmd = ["mpiexec", "-n", str(ranks), args.rheodem, "run", scene, "--out", out, "--set", "run.progress_seconds=0"]
-    for s in sets:
-        cmd += ["--set", s]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
-    if r.returncode != 0:
-        sys.exit(f"failed ({r.returncode}): {' '.join(cmd)}\n{r.stderr[-2000:]}")
-    with open(os.path.join(out, "summary.json")) as f:
-        return json.load(f)
+sys.path.insert(0, HERE)
+from bench_scaling import prepare, rheodem  # noqa: E402  (the same runner and sheared-state preparation)
 
 
 def main():
@@ -46,16 +31,7 @@ def main():
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     work = tempfile.mkdtemp(prefix="rheodem-output-")
-    prep = os.path.join(work, "prep")
-    rheodem(args, 1, os.path.join(ROOT, "scenes", "default.toml"),
-            [f"particles.count={args.n}", "fluid.eta_hat=2.15e-3", "shear.gammadot_hat=1e-3", "run.dt=0.02",
-             "run.strain=0.05", "run.discard_strain=0", "output.trajectory_every=0"], prep)
-    state = os.path.join(prep, "final_state.csv")
-    with open(state) as f:
-        fields = dict(kv.split("=") for kv in f.readline()[1:].split() if "=" in kv)
-    base = [f"initial.file={state}", f"box.lengths=[{fields['lx']},{fields['ly']},{fields['lz']}]",
-            f"box.strain={fields['strain']}", "fluid.eta_hat=2.15e-3", "shear.gammadot_hat=1e-3", "run.dt=0.02",
-            f"run.steps={args.steps}"]
+    base = prepare(args, args.n, 0.5, work, strain=0.05) + [f"run.steps={args.steps}"]
     times = {0: [], args.every: []}
     output_share, size = [], 0
     for _ in range(args.repeat):

@@ -38,11 +38,12 @@ def rheodem(args, ranks, scene, sets, out):
         return json.load(f)
 
 
-def prepare(args, n, phi, work):
+def prepare(args, n, phi, work, strain=0.2):
+    """A random packing sheared to `strain` on one rank; returns the --set list that continues from it."""
     out = os.path.join(work, f"prep-{n}-{phi}")
     rheodem(args, 1, os.path.join(ROOT, "scenes", "default.toml"),
             [f"particles.count={n}", f"packing.phi={phi}", "fluid.eta_hat=2.15e-3", "shear.gammadot_hat=1e-3",
-             "run.dt=0.02", "run.strain=0.2", "run.discard_strain=0"], out)
+             "run.dt=0.02", f"run.strain={strain}", "run.discard_strain=0", "output.trajectory_every=0"], out)
     state = os.path.join(out, "final_state.csv")
     with open(state) as f:
         fields = dict(kv.split("=") for kv in f.readline()[1:].split() if "=" in kv)
