@@ -70,9 +70,10 @@ add_library(rheodem_io STATIC
   src/io/ParticleCsv.cpp
   src/io/RunOutput.cpp
   src/io/Hdf5.cpp
-  src/io/RunFile.cpp)
+  src/io/RunFile.cpp
+  src/io/Checkpoint.cpp)
 # hdf5.h includes mpi.h, which the HDF5 target does not carry: always together with MPI::MPI_CXX.
-target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::analysis MPI::MPI_CXX HDF5::HDF5
+target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::comm rheodem::analysis MPI::MPI_CXX HDF5::HDF5
                                  PRIVATE rheodem_warnings toml11::toml11)
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)

@@ -116,7 +116,8 @@ TEST_CASE("the resolved scene names every key and reads back to the same scene",
   const io::Scene s = io::parse_scene(
       "[particles]\ncount = 500\n[fluid]\neta_hat = 1e-3\nh_outer = 0.04\n[shear]\ngammadot_hat = 1e-3\n"
       "[run]\nstrain = 2.0\ndiscard_strain = 0.5\nsample_every = 20\n[parallel]\ndecomposition = \"metis\"\n"
-      "[output]\ntrajectory_strain = 0.1\nobservables_every = 40\n",
+      "[output]\ntrajectory_strain = 0.1\nobservables_every = 40\npairs_every = 200\ncheckpoint_every = 1000\n"
+      "checkpoint_seconds = 60\n",
       "scene.toml", {});
   const double dt = 0.0123456789012345;
   const std::string text = io::resolved_scene_toml(s, dt);
@@ -145,7 +146,10 @@ TEST_CASE("the resolved scene names every key and reads back to the same scene",
                           "rebalance_every",
                           "rebalance_threshold",
                           "trajectory_every",
-                          "observables_every"}) {
+                          "observables_every",
+                          "pairs_every",
+                          "checkpoint_every",
+                          "checkpoint_seconds"}) {
     INFO(key);
     CHECK(text.find(std::string("\n") + key + " = ") != std::string::npos);
   }
@@ -157,6 +161,9 @@ TEST_CASE("the resolved scene names every key and reads back to the same scene",
   CHECK(back.discard_strain == s.discard_strain);
   CHECK(*back.dt == dt);  // 17 digits: exact
   CHECK(back.decomposition == "metis");
+  CHECK(back.pairs_every == 200);
+  CHECK(back.checkpoint_every == 1000);
+  CHECK(back.checkpoint_seconds == 60.0);
   // trajectory_strain 0.1 at gammadot 1e-3 and this dt: round(0.1 / (1e-3 dt)) steps, written as an explicit count
   CHECK(s.trajectory_interval(dt) == std::llround(0.1 / (1e-3 * dt)));
   CHECK(back.trajectory_interval(dt) == s.trajectory_interval(dt));

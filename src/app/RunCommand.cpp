@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -15,6 +16,7 @@
 #include "core/Packing.hpp"
 #include "core/Simulation.hpp"
 #include "core/TimeStep.hpp"
+#include "io/Checkpoint.hpp"
 #include "io/ParticleCsv.hpp"
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
@@ -93,30 +95,130 @@ std::string kernel_name(const core::SimulationParams& p) {
 
 }  // namespace
 
+namespace {
+
+// Set by the SIGTERM/SIGINT handler; read (and agreed over ranks) once per step.
+volatile std::sig_atomic_t g_stop_signal = 0;
+
+extern "C" void on_stop_signal(int signal_number) {
+  g_stop_signal = signal_number;
+}
+
+/// SIGTERM (what SLURM and mpirun send before killing a job) and SIGINT finish the current step, write a
+/// checkpoint and end the run cleanly. The handler is reset after the first signal, so a second one kills at once.
+void install_stop_handlers() {
+  struct sigaction action {};
+  action.sa_handler = on_stop_signal;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESETHAND;
+  sigaction(SIGTERM, &action, nullptr);
+  sigaction(SIGINT, &action, nullptr);
+}
+
+const char* signal_name(int signal_number) {
+  return signal_number == SIGTERM ? "SIGTERM" : signal_number == SIGINT ? "SIGINT" : "a signal";
+}
+
+/// Scene keys a continued run may change: how long it runs, what it writes, how it is spread over ranks. The rest
+/// would make it another run (start one from final_state.csv instead).
+bool restart_may_change(const std::string& key) {
+  for (const char* prefix : {"run.strain", "run.steps", "run.progress_seconds", "run.discard_strain",
+                             "run.discard_steps", "output.", "parallel.decomposition", "parallel.rebalance_"})
+    if (key.rfind(prefix, 0) == 0) return true;
+  return false;
+}
+
+}  // namespace
+
 int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   const bool root = mpi.rank() == 0;
-  const io::Scene scene = io::load_scene(options.scene, options.overrides);
-  const InitialState init = make_initial_state(scene);
+  const bool resuming = !options.restart.empty();
+  if (resuming == !options.scene.empty()) throw io::SceneError("give a scene file or --restart CHECKPOINT (not both)");
 
-  double d_min = 1e300, solid_volume = 0.0;
-  for (const auto& p : init.particles) {
-    d_min = std::min(d_min, p.diameter);
-    solid_volume += std::numbers::pi * p.diameter * p.diameter * p.diameter / 6.0;
+  // The scene: from its file, or as resolved in the checkpoint with the overrides a continued run may make.
+  io::Scene scene;
+  io::CheckpointMeta resume;
+  if (resuming) {
+    resume = io::read_checkpoint_meta(mpi.comm(), options.restart);
+    std::vector<std::string> overrides{"initial.file=\"\""};  // the state comes from the checkpoint
+    for (const auto& o : options.overrides) {
+      const std::string key = o.substr(0, o.find('='));
+      if (!restart_may_change(key))
+        throw io::SceneError("--set " + key +
+                             " cannot change when a run is continued (--restart): it would not be "
+                             "the same run; start a new run from final_state.csv as initial.file instead");
+      overrides.push_back(o);
+    }
+    scene = io::parse_scene(resume.scene_resolved, options.restart + " (scene_resolved)", overrides);
+    scene.text = resume.scene_text;
+    for (const auto& o : options.overrides) scene.text += "\n# --restart --set " + o;
+    scene.source = resume.scene_file;
+  } else {
+    scene = io::load_scene(options.scene, options.overrides);
   }
+  const std::string out_dir = !options.out_dir.empty() ? options.out_dir
+                              : resuming               ? std::filesystem::path(options.restart).parent_path().string()
+                                                       : "runs/" + std::filesystem::path(options.scene).stem().string();
+  auto path = [&](const char* name) {
+    return (std::filesystem::path(out_dir.empty() ? "." : out_dir) / name).string();
+  };
+
+  comm::DecompositionOptions decomposition;
+  decomposition.kind = scene.decomposition == "metis" ? comm::DecompositionOptions::Kind::Metis
+                                                      : comm::DecompositionOptions::Kind::Cartesian;
+  decomposition.rebalance_every = static_cast<int>(scene.rebalance_every);
+  decomposition.rebalance_threshold = scene.rebalance_threshold;
+  comm::HaloExchange exchange(mpi.comm(), decomposition);
+
+  // This rank's particles: from the checkpoint, or its share of the initial state every rank made.
+  std::optional<io::RestoredState> restored;
+  std::vector<core::ParticleState> mine;
+  core::Vec3 lengths;
+  double box_strain = scene.box_strain;
+  std::size_t n_total = 0;
+  if (resuming) {
+    restored = io::read_checkpoint(mpi.comm(), options.restart,
+                                   [&](const core::Vec3& x, const core::Box& b) { return exchange.owns(x, b); });
+    if (restored->same_layout) exchange.restore_decomposition_state(restored->decomposition);
+    lengths = restored->local.rebuild_box.lengths;
+    for (std::size_t i = 0; i < restored->local.id.size(); ++i)
+      mine.push_back({restored->local.id[i], restored->local.diameter[i], {}, {}, {}});
+    n_total = static_cast<std::size_t>(resume.particles);
+  } else {
+    const InitialState init = make_initial_state(scene);
+    lengths = init.lengths;
+    n_total = init.particles.size();
+    if (std::abs(box_strain * lengths.y) > 0.5 * lengths.x) {
+      throw io::SceneError(scene.source + ": box.strain = " + std::to_string(box_strain) +
+                           " gives a tilt beyond Lx/2 for this box; |box.strain| must be <= Lx / (2 Ly) = " +
+                           std::to_string(0.5 * lengths.x / lengths.y));
+    }
+    const core::Box initial_box(init.lengths, scene.gammadot_hat, box_strain);
+    for (const auto& p : init.particles)
+      if (exchange.owns(p.position, initial_box)) mine.push_back(p);
+  }
+  double extremes[2] = {1e300, 0.0};  // −d_min, solid volume; reduced below
+  for (const auto& p : mine) {
+    extremes[0] = std::min(extremes[0], p.diameter);
+    extremes[1] += std::numbers::pi * p.diameter * p.diameter * p.diameter / 6.0;
+  }
+  double d_min = -exchange.max_all(-extremes[0]);
+  exchange.sum_all(std::span<double>(&extremes[1], 1));
+  const double solid_volume = extremes[1];
+
   const core::SimulationParams params = scene.simulation_params(d_min);
+  if (resuming && params.dt != resume.dt)
+    throw io::CheckpointError(options.restart + ": its run.dt " + std::to_string(resume.dt) +
+                              " differs from the scene's; a continued run keeps its time step");
   const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
-  if (std::abs(scene.box_strain * init.lengths.y) > 0.5 * init.lengths.x) {
-    throw io::SceneError(scene.source + ": box.strain = " + std::to_string(scene.box_strain) +
-                         " gives a tilt beyond Lx/2 for this box; |box.strain| must be <= Lx / (2 Ly) = " +
-                         std::to_string(0.5 * init.lengths.x / init.lengths.y));
-  }
-  const core::Box box(init.lengths, params.shear_rate, scene.box_strain);
+  const core::Box box =
+      resuming ? core::Box::from_state(restored->local.box) : core::Box(lengths, params.shear_rate, box_strain);
   const double phi = solid_volume / box.volume();
   if (!(phi < 0.74)) {
     throw io::SceneError(scene.source + ": the particles fill phi = " + std::to_string(phi) +
                          " of the box (must be < 0.74); check box.lengths");
   }
-  if (scene.dt && *scene.dt > 2.0 * limits.chosen && root) {
+  if (scene.dt && *scene.dt > 2.0 * limits.chosen && root && !resuming) {
     std::cerr << "rheodem: warning: run.dt = " << *scene.dt << " exceeds 2x the automatic step " << limits.chosen
               << " (" << limits.limited_by << " limit); beyond that the stresses were measured to go wrong or the "
               << "run unstable (bench/bench_accuracy.py)\n";
@@ -129,37 +231,34 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   }
   const auto n_steps = static_cast<std::int64_t>(wanted_steps);
 
-  const std::string out_dir =
-      options.out_dir.empty() ? "runs/" + std::filesystem::path(options.scene).stem().string() : options.out_dir;
-
-  comm::DecompositionOptions decomposition;
-  decomposition.kind = scene.decomposition == "metis" ? comm::DecompositionOptions::Kind::Metis
-                                                      : comm::DecompositionOptions::Kind::Cartesian;
-  decomposition.rebalance_every = static_cast<int>(scene.rebalance_every);
-  decomposition.rebalance_threshold = scene.rebalance_threshold;
-  comm::HaloExchange exchange(mpi.comm(), decomposition);
-  // Every rank made the same initial state; each keeps the particles in its region.
-  std::vector<core::ParticleState> mine;
-  for (const auto& p : init.particles)
-    if (exchange.owns(p.position, box)) mine.push_back(p);
-  const std::size_t n_total = init.particles.size();
   // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
   // ranks fail it together.
   std::optional<core::Simulation> constructed;
   try {
-    constructed.emplace(params, box, mine, exchange);
+    if (resuming)
+      constructed.emplace(params, restored->local, exchange);
+    else
+      constructed.emplace(params, box, mine, exchange);
   } catch (const std::exception& e) {
-    throw io::SceneError(std::string("the initial state cannot be run: ") + e.what());
+    throw io::SceneError(
+        std::string(resuming ? "the checkpoint cannot be continued: " : "the initial state cannot be run: ") +
+        e.what());
   }
+  restored.reset();
   core::Simulation& sim = *constructed;
+  const std::int64_t first_step = sim.step_count();
 
   // Input is valid: only now is anything written. Outputs of an earlier run in the same directory go first, so
-  // that the directory never mixes two runs.
-  auto path = [&](const char* name) { return (std::filesystem::path(out_dir) / name).string(); };
+  // that the directory never mixes two runs (a continued run keeps run.h5 and the checkpoint it continues).
   if (root) {
-    std::filesystem::create_directories(out_dir);
-    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv", "run.h5"})
+    std::filesystem::create_directories(out_dir.empty() ? "." : out_dir);
+    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv"})
       std::filesystem::remove(path(name));
+    if (!resuming) {
+      std::filesystem::remove(path("run.h5"));
+      std::filesystem::remove(path("checkpoint.h5"));
+    }
+    std::filesystem::remove(path("checkpoint.h5.tmp"));  // left by a run killed while writing one
   }
   // Every rank waits for the directory before the collective create of run.h5.
   MPI_Barrier(mpi.comm());
@@ -171,8 +270,25 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   file_info.dt = params.dt;
   file_info.trajectory_every = trajectory_every;
   file_info.observables_every = scene.observables_interval();
-  io::RunFile run_file(mpi.comm(), path("run.h5"), sim.store(), file_info);
-  double frame_seconds = 0.0;
+  std::optional<io::RunFile> run_file_storage;
+  if (resuming && std::filesystem::exists(path("run.h5"))) {
+    try {
+      run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info, first_step);
+    } catch (const io::h5::Error& e) {
+      // Keep what may still be read from it and start a new one from here.
+      const std::string aside = path("run.h5") + ".unreadable";
+      if (root) {
+        std::cerr << "rheodem: warning: " << e.what() << "; moved to " << aside << ", a new run.h5 starts at step "
+                  << first_step << std::endl;
+        std::filesystem::rename(path("run.h5"), aside);
+      }
+      MPI_Barrier(mpi.comm());
+    }
+  }
+  if (!run_file_storage) run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info);
+  io::RunFile& run_file = *run_file_storage;
+  double frame_seconds = 0.0, checkpoint_seconds = 0.0;
+  std::int64_t checkpoints = 0;
   auto write_frame = [&]() {
     const auto t0 = Clock::now();
     run_file.write_frame(sim.step_count(), sim.time(), sim.box(), sim.store());
@@ -182,32 +298,72 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     sim.timers().output += spent;
     frame_seconds += spent;
   };
-  if (trajectory_every > 0) write_frame();
+  io::CheckpointMeta checkpoint_meta;
+  checkpoint_meta.scene_text = scene.text;
+  checkpoint_meta.scene_resolved = file_info.scene_resolved;
+  checkpoint_meta.scene_file = scene.source;
+  checkpoint_meta.dt = params.dt;
+  auto last_checkpoint = Clock::now();
+  auto write_checkpoint = [&]() {
+    const auto t0 = Clock::now();
+    // run.h5 first, so that it holds every record up to the checkpoint's step when the checkpoint exists.
+    run_file.write_observables(sim.samples());
+    run_file.flush();
+    io::write_checkpoint(mpi.comm(), path("checkpoint.h5"), sim.checkpoint(), checkpoint_meta,
+                         exchange.decomposition_state());
+    last_checkpoint = Clock::now();
+    const double spent = std::chrono::duration<double>(last_checkpoint - t0).count();
+    sim.timers().output += spent;
+    checkpoint_seconds += spent;
+    ++checkpoints;
+  };
+  if (trajectory_every > 0 && !resuming) write_frame();
   if (root) {
     std::cout << "rheodem: N = " << n_total << " on " << mpi.size() << " rank(s), phi = " << phi
               << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
               << (scene.eta_hat > 0 ? std::to_string(scene.gammadot_hat / scene.eta_hat) : std::string("inf"))
               << "\nrheodem: box " << box.lengths().x << " x " << box.lengths().y << " x " << box.lengths().z
-              << ", dt = " << params.dt << " (" << (scene.dt ? "run.dt" : limits.limited_by + " limit") << "), "
-              << n_steps << " steps, kernel " << kernel_name(params) << "\nrheodem: output in " << out_dir << std::endl;
+              << ", dt = " << params.dt << " ("
+              << (scene.dt && !resuming ? "run.dt"
+                  : resuming            ? "from the checkpoint"
+                                        : limits.limited_by + " limit")
+              << "), " << n_steps << " steps, kernel " << kernel_name(params) << "\nrheodem: output in " << out_dir
+              << std::endl;
+    if (resuming) std::cout << "rheodem: continuing from " << options.restart << " at step " << first_step << std::endl;
   }
 
+  install_stop_handlers();
   const auto start = Clock::now();
   auto last_report = start;
+  int stopped_by = 0;
   try {
-    for (std::int64_t step = 0; step < n_steps; ++step) {
+    while (sim.step_count() < n_steps) {
+      core::StepRequests requests;
+      requests.stop = g_stop_signal != 0;
+      requests.checkpoint =
+          scene.checkpoint_seconds > 0.0 &&
+          std::chrono::duration<double>(Clock::now() - last_checkpoint).count() >= scene.checkpoint_seconds;
+      sim.post_requests(requests);
       sim.step();
-      if (trajectory_every > 0 && sim.step_count() % trajectory_every == 0) write_frame();
+      const std::int64_t step = sim.step_count();
+      if (trajectory_every > 0 && step % trajectory_every == 0) write_frame();
+      const core::StepRequests& agreed = sim.agreed_requests();
+      if (agreed.stop) {
+        stopped_by = g_stop_signal != 0 ? static_cast<int>(g_stop_signal) : SIGTERM;
+        break;
+      }
+      if (step < n_steps && (agreed.checkpoint || (scene.checkpoint_every > 0 && step % scene.checkpoint_every == 0)))
+        write_checkpoint();
       if (root && scene.progress_seconds > 0.0) {
         const auto now = Clock::now();
         if (std::chrono::duration<double>(now - last_report).count() >= scene.progress_seconds) {
           last_report = now;
           const double elapsed = std::chrono::duration<double>(now - start).count();
-          const double rate = static_cast<double>(step + 1) / elapsed;
+          const double rate = static_cast<double>(step - first_step) / elapsed;
           std::ostringstream line;
           line.precision(4);
-          line << "rheodem: step " << step + 1 << "/" << n_steps << "  strain " << sim.box().total_strain() << "  "
-               << static_cast<long>(rate) << " steps/s  ETA " << format_duration((n_steps - step - 1) / rate);
+          line << "rheodem: step " << step << "/" << n_steps << "  strain " << sim.box().total_strain() << "  "
+               << static_cast<long>(rate) << " steps/s  ETA " << format_duration((n_steps - step) / rate);
           if (!sim.samples().empty()) line << "  sigma_xy " << sim.samples().back().total()(0, 1);
           std::cout << line.str() << std::endl;
         }
@@ -230,6 +386,9 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     throw;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
+  // The last checkpoint holds the end state, so a finished run can be extended (--restart with a larger
+  // run.strain) and a stopped one continued.
+  write_checkpoint();
 
   const auto output_start = Clock::now();
   io::RunReport report;
@@ -239,6 +398,11 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   report.box_tilt = sim.box().tilt();
   report.strain = sim.box().total_strain();
   report.steps = sim.step_count();
+  report.steps_this_run = sim.step_count() - first_step;
+  report.steps_wanted = n_steps;
+  report.restarted_from_step = resuming ? first_step : -1;
+  report.completed = sim.step_count() >= n_steps;
+  if (stopped_by != 0 && !report.completed) report.stopped_by = signal_name(stopped_by);
   report.dt = params.dt;
   report.dt_limits = limits;
   report.wall_seconds = wall;
@@ -277,11 +441,18 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   report.timers = sim.timers();
   report.run_file_frames = run_file.frames();
   report.run_file_seconds = frame_seconds;
+  report.checkpoints = checkpoints;
+  report.checkpoint_seconds = checkpoint_seconds;
   if (root) io::write_summary_json(path("summary.json"), scene, report);
 
+  if (root && !report.completed) {
+    std::cout << "rheodem: stopped by " << report.stopped_by << " at step " << report.steps << " of " << n_steps
+              << "; continue with: rheodem run --restart " << path("checkpoint.h5") << std::endl;
+  }
   if (root) {
-    std::cout << "rheodem: done, " << report.steps << " steps in " << format_duration(wall) << " ("
-              << static_cast<double>(report.n_particles) * static_cast<double>(report.steps) / wall
+    std::cout << "rheodem: " << (report.completed ? "done, " : "stopped, ") << report.steps_this_run << " steps in "
+              << format_duration(wall) << " ("
+              << static_cast<double>(report.n_particles) * static_cast<double>(report.steps_this_run) / wall
               << " particle-steps/s)\n";
     if (report.steady) {
       const auto& s = *report.steady;
@@ -302,7 +473,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
       std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
     }
     std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 ("
-              << run_file.frames() << " frames)" << std::endl;
+              << run_file.frames() << " frames), checkpoint.h5" << std::endl;
   }
   return 0;
 }

@@ -1,5 +1,5 @@
-// `rheodem run SCENE.toml [--set k=v]... [--out DIR]`: set up the initial state, run the engine with progress
-// lines, and write stress.csv, summary.json and final_state.csv.
+// `rheodem run SCENE.toml [--set k=v]... [--out DIR]` or `rheodem run --restart CHECKPOINT [--set k=v]...`: set up the
+// initial state, run the engine with progress lines, and write stress.csv, summary.json and final_state.csv.
 #pragma once
 
 #include <string>
@@ -10,7 +10,8 @@
 namespace rheodem::app {
 
 struct RunOptions {
-  std::string scene;
+  std::string scene;    ///< empty when continuing from a checkpoint
+  std::string restart;  ///< checkpoint to continue from (--restart)
   std::vector<std::string> overrides;
   std::string out_dir;  ///< empty: runs/<scene stem>
 };

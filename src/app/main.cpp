@@ -1,4 +1,5 @@
-// rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`, `rheodem keys`.
+// rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`,
+// `rheodem run --restart DIR/checkpoint.h5 [--set ...]`, `rheodem keys`.
 #include <CLI/CLI.hpp>
 #include <iostream>
 
@@ -13,7 +14,9 @@ int main(int argc, char** argv) {
   cli.require_subcommand(1);
   rheodem::app::RunOptions run;
   auto* run_cmd = cli.add_subcommand("run", "run a scene and write summary.json, stress.csv, final_state.csv");
-  run_cmd->add_option("scene", run.scene, "scene file (TOML)")->required();
+  run_cmd->add_option("scene", run.scene, "scene file (TOML)");
+  run_cmd->add_option("--restart", run.restart,
+                      "continue the run saved in this checkpoint (DIR/checkpoint.h5) on any number of ranks");
   run_cmd->add_option("--set", run.overrides, "override a scene key: section.key=value (repeatable)");
   run_cmd->add_option("--out", run.out_dir, "output directory (default runs/<scene name>)");
   cli.add_subcommand("keys", "list every scene key with its default and meaning");

@@ -61,6 +61,28 @@ void HaloExchange::repartition(const core::ParticleStore& store, const core::Box
   ++repartitions_;
 }
 
+DecompositionState HaloExchange::decomposition_state() const {
+  DecompositionState state;
+  state.rebuilds_since_check = rebuilds_since_check_;
+  state.repartitions = repartitions_;
+  if (const auto* cells = dynamic_cast<const CellDecomposition*>(decomposition_.get())) {
+    state.cells = cells->cells();
+    state.rank_of_cell = cells->rank_of_cell();
+  }
+  return state;
+}
+
+void HaloExchange::restore_decomposition_state(const DecompositionState& state) {
+  rebuilds_since_check_ = state.rebuilds_since_check;
+  repartitions_ = state.repartitions;
+  if (state.rank_of_cell.empty()) return;
+  const std::size_t expected = static_cast<std::size_t>(state.cells[0]) * state.cells[1] * state.cells[2];
+  if (state.rank_of_cell.size() != expected ||
+      std::any_of(state.rank_of_cell.begin(), state.rank_of_cell.end(), [&](int r) { return r < 0 || r >= size_; }))
+    throw std::invalid_argument("decomposition state: the cell table does not fit " + std::to_string(size_) + " ranks");
+  decomposition_ = std::make_unique<CellDecomposition>(state.cells, state.rank_of_cell);
+}
+
 bool HaloExchange::owns(const Vec3& x, const core::Box& box) const {
   Vec3 y = x;
   box.wrap(y);

@@ -14,6 +14,7 @@
 
 #include <mpi.h>
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -30,12 +31,24 @@ struct DecompositionOptions {
   double cell_width = 2.0;           ///< METIS: cells of the partitioned graph, in d (perpendicular width)
 };
 
+/// The load-balancing state a checkpoint keeps, so that a run continued on the same ranks partitions as the
+/// uninterrupted one: the METIS cell table (empty while the Cartesian grid is in use) and the rebalance counters.
+struct DecompositionState {
+  std::array<int, 3> cells{0, 0, 0};
+  std::vector<int> rank_of_cell;
+  int rebuilds_since_check = 0;
+  int repartitions = 0;
+};
+
 class HaloExchange final : public core::Exchange {
  public:
   /// Cartesian grid of ranks (MPI_Dims_create) by default; with Kind::Metis the cells of fractional space are
   /// partitioned by METIS at the first migration and again whenever the load check finds an imbalance.
   explicit HaloExchange(MPI_Comm comm, DecompositionOptions options = {});
   int repartitions() const { return repartitions_; }
+  DecompositionState decomposition_state() const;
+  /// \pre the state was taken on as many ranks as this exchange has.
+  void restore_decomposition_state(const DecompositionState& state);
 
   int rank() const override { return rank_; }
   int size() const override { return size_; }

@@ -22,11 +22,32 @@
 
 namespace rheodem::core {
 
+/// Everything that defines a Box, for checkpoints: restoring it gives the same bits, where rebuilding it from the
+/// strain (tilt = strain Ly) would not.
+struct BoxState {
+  Vec3 lengths{1.0, 1.0, 1.0};
+  double tilt = 0.0;
+  double shear_rate = 0.0;
+  double total_strain = 0.0;
+  long flip_count = 0;
+};
+
 class Box {
  public:
   Box() = default;
   /// Box of edges `lengths` at strain `strain` (|strain Ly| ≤ Lx/2), sheared at rate `shear_rate` (γ̇, in 1/t0).
   Box(const Vec3& lengths, double shear_rate, double strain = 0.0);
+
+  static Box from_state(const BoxState& state) {
+    Box b;
+    b.lengths_ = state.lengths;
+    b.tilt_ = state.tilt;
+    b.shear_rate_ = state.shear_rate;
+    b.total_strain_ = state.total_strain;
+    b.flip_count_ = state.flip_count;
+    return b;
+  }
+  BoxState state() const { return {lengths_, tilt_, shear_rate_, total_strain_, flip_count_}; }
 
   const Vec3& lengths() const { return lengths_; }
   double tilt() const { return tilt_; }

@@ -39,6 +39,86 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
   }
   r_max_ = exchange_.max_all(r_max);
   gap_factor_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  check_box_size();
+  rebuild();
+  // The initial evaluation must not advance the tangential history: the first step's forces do that.
+  SimulationParams no_history = params_;
+  no_history.dt = 0.0;
+  compute_forces(false, no_history);
+  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction));
+  snapshot_good_state();
+}
+
+Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoint& state, Exchange& exchange)
+    : params_(params), box_(Box::from_state(state.rebuild_box)), exchange_(exchange) {
+  if (!(params_.dt > 0.0)) throw std::invalid_argument("time step must be positive");
+  const std::size_t n = state.id.size();
+  double r_max = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    store_.add_owned({state.id[i], state.diameter[i], state.x_rebuild[i], state.v[i], state.omega[i]});
+    store_.image[i] = state.image[i];
+    r_max = std::max(r_max, 0.5 * state.diameter[i]);
+  }
+  r_max_ = exchange_.max_all(r_max);
+  gap_factor_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  check_box_size();
+  history_cold_.insert(state.history.begin(), state.history.end());
+  // The plans of the last rebuild, from its positions and box (no migration or sort: the particles are where that
+  // rebuild left them), then the state of now on top.
+  build_plans();
+  rebuilds_ = state.rebuilds;
+  step_ = state.step;
+  box_ = Box::from_state(state.box);
+  for (std::size_t i = 0; i < n; ++i) {
+    store_.x[i] = state.x[i];
+    store_.force[i] = state.force[i];
+    store_.torque[i] = state.torque[i];
+  }
+  force_stats_.max_overlap_fraction = state.max_overlap;
+  for (std::size_t i = 0; i < store_.size(); ++i) {
+    if (store_.id[i] == state.worst_i_id && i < n) force_stats_.worst_i = static_cast<std::uint32_t>(i);
+    if (store_.id[i] == state.worst_j_id) force_stats_.worst_j = static_cast<std::uint32_t>(i);
+  }
+  samples_ = state.samples;
+  snapshot_good_state();
+}
+
+SimulationCheckpoint Simulation::checkpoint() const {
+  SimulationCheckpoint c;
+  c.step = step_;
+  c.rebuilds = rebuilds_;
+  c.box = box_.state();
+  c.rebuild_box = rebuild_box_.state();
+  const std::size_t n = store_.n_owned();
+  c.id.assign(store_.id.begin(), store_.id.begin() + static_cast<std::ptrdiff_t>(n));
+  c.diameter.resize(n);
+  for (std::size_t i = 0; i < n; ++i) c.diameter[i] = 2.0 * store_.radius[i];
+  auto owned = [n](const std::vector<Vec3>& field) {
+    return std::vector<Vec3>(field.begin(), field.begin() + static_cast<std::ptrdiff_t>(n));
+  };
+  c.x = owned(store_.x);
+  c.x_rebuild = rebuild_x_;
+  c.v = owned(store_.v);
+  c.omega = owned(store_.omega);
+  c.force = owned(store_.force);
+  c.torque = owned(store_.torque);
+  c.image.assign(store_.image.begin(), store_.image.begin() + static_cast<std::ptrdiff_t>(n));
+  // Every entry with any bit set (a −0.0 too), so that the restored list is the same bits.
+  for (std::size_t i = 0; i < list_.rows(); ++i) {
+    for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+      const Vec3& u = history_[k];
+      if (std::signbit(u.x) || std::signbit(u.y) || std::signbit(u.z) || u.x != 0.0 || u.y != 0.0 || u.z != 0.0)
+        c.history.push_back({pair_key(store_.id[i], store_.id[list_.neighbor(k)]), u});
+    }
+  }
+  c.max_overlap = force_stats_.max_overlap_fraction;
+  if (force_stats_.worst_i < store_.size()) c.worst_i_id = store_.id[force_stats_.worst_i];
+  if (force_stats_.worst_j < store_.size()) c.worst_j_id = store_.id[force_stats_.worst_j];
+  c.samples = samples_;
+  return c;
+}
+
+void Simulation::check_box_size() const {
   // The x faces come closest at |tilt| = Lx/2 (just after a flip): the box must hold the cut-off at any tilt.
   const Vec3& L = box_.lengths();
   const double tilt_max = params_.shear_rate != 0.0 ? 0.5 * L.x : std::abs(box_.tilt());
@@ -49,13 +129,6 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
         << "neighbour-list cut-off " << list_cutoff() << "; make the box larger or run.skin smaller";
     throw std::invalid_argument(msg.str());
   }
-  rebuild();
-  // The initial evaluation must not advance the tangential history: the first step's forces do that.
-  SimulationParams no_history = params_;
-  no_history.dt = 0.0;
-  compute_forces(false, no_history);
-  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction));
-  snapshot_good_state();
 }
 
 void Simulation::snapshot_good_state() {
@@ -90,6 +163,11 @@ void Simulation::rebuild() {
   if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0) {
     store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
   }
+  build_plans();
+  ++rebuilds_;
+}
+
+void Simulation::build_plans() {
   exchange_.build_halo(store_, box_, list_cutoff());
   list_.build(store_, box_, gap_factor_, params_.skin);
 
@@ -108,7 +186,8 @@ void Simulation::rebuild() {
   reference_fractional_.resize(store_.n_owned());
   for (std::size_t i = 0; i < store_.n_owned(); ++i) reference_fractional_[i] = box_.to_fractional(store_.x[i]);
   reference_strain_ = box_.total_strain();
-  ++rebuilds_;
+  rebuild_x_.assign(store_.x.begin(), store_.x.begin() + static_cast<std::ptrdiff_t>(store_.n_owned()));
+  rebuild_box_ = box_;
 }
 
 namespace {
@@ -318,12 +397,15 @@ void Simulation::step() {
   const double local_disp = std::sqrt(max_disp2);
   const double affine = std::abs(box_.total_strain() - reference_strain_) * list_cutoff();
   const auto sanitize = [](double v) { return std::isnan(v) ? std::numeric_limits<double>::infinity() : v; };
-  double reduced[3] = {sanitize(2.0 * local_disp + affine), sanitize(local_disp),
-                       sanitize(force_stats_.max_overlap_fraction)};
+  double reduced[5] = {sanitize(2.0 * local_disp + affine), sanitize(local_disp),
+                       sanitize(force_stats_.max_overlap_fraction), posted_.stop ? 1.0 : 0.0,
+                       posted_.checkpoint ? 1.0 : 0.0};
   {
     ScopedTimer timer(timers_.comm);
     exchange_.max_all(reduced);
   }
+  agreed_ = {reduced[3] > 0.0, reduced[4] > 0.0};
+  posted_ = {};
   const double criterion = reduced[0], max_disp = reduced[1];
   check_overlap(reduced[2]);
   if (pending_good_) {  // the state saved at the end of the last rebuild step has now passed its overlap check

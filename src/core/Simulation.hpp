@@ -58,6 +58,37 @@ class InstabilityError : public std::runtime_error {
   bool reporter_;
 };
 
+/// Requests from outside the engine (a signal, a wall-clock timer) that every rank must act on at the same step:
+/// each rank posts its own before a step, and the step's one reduction makes them agree.
+struct StepRequests {
+  bool stop = false;        ///< finish after this step (SIGTERM)
+  bool checkpoint = false;  ///< write a checkpoint after this step
+};
+
+/// Everything needed to continue a run bit for bit (this rank's share; Simulation::checkpoint()).
+///
+/// A step's result depends on more than x, v, ω: on the neighbour list and halo plan (the summation order) and on
+/// when the next rebuild comes. Both follow from the positions and box at the last rebuild, so those are kept too:
+/// restoring rebuilds the plans from them, then puts the current state in place.
+struct SimulationCheckpoint {
+  std::int64_t step = 0;
+  std::int64_t rebuilds = 0;
+  BoxState box;          ///< now
+  BoxState rebuild_box;  ///< at the last neighbour-list build
+  // Owned particles, in store order.
+  std::vector<std::int64_t> id;
+  std::vector<double> diameter;
+  std::vector<Vec3> x, x_rebuild, v, omega, force, torque;
+  std::vector<Int3> image;
+  /// Tangential contact history u^t of the pairs whose smaller id is owned here.
+  std::vector<std::pair<std::uint64_t, Vec3>> history;
+  /// The last force evaluation's largest overlap (checked at the next step) and its pair's ids.
+  double max_overlap = 0.0;
+  std::int64_t worst_i_id = -1, worst_j_id = -1;
+  /// Stress samples so far (the same on every rank).
+  std::vector<StressSample> samples;
+};
+
 /// Wall-clock time per phase of the step.
 struct PhaseTimers {
   double neighbor = 0, force = 0, integrate = 0, comm = 0, output = 0;
@@ -70,7 +101,18 @@ class Simulation {
   Simulation(const SimulationParams& params, const Box& box, const std::vector<ParticleState>& particles,
              Exchange& exchange);
 
+  /// Continues a run from a checkpoint. `state` holds the particles this rank owns at the last rebuild (in any
+  /// order: the same order as when it was written gives the same bits) with the history entries they carry.
+  Simulation(const SimulationParams& params, const SimulationCheckpoint& state, Exchange& exchange);
+
   void step();
+
+  /// This rank's share of a checkpoint of the current state (after a step).
+  SimulationCheckpoint checkpoint() const;
+
+  /// Posts this rank's requests for the next step; after it, agreed_requests() holds their OR over all ranks.
+  void post_requests(const StepRequests& requests) { posted_ = requests; }
+  const StepRequests& agreed_requests() const { return agreed_; }
 
   std::int64_t step_count() const { return step_; }
   double time() const { return static_cast<double>(step_) * params_.dt; }
@@ -94,6 +136,10 @@ class Simulation {
 
  private:
   void rebuild();
+  /// The part of a rebuild that depends only on the owned particles, their order and the box: halo plan, list,
+  /// contact history in list order, gather plan and the skin reference.
+  void build_plans();
+  void check_box_size() const;
   /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
   /// the first share of the pairs without ghost partners; the reverse exchange then travels while the rest of
   /// them are computed (not in the deterministic kernel, whose remote shares go by exchange_pair_results).
@@ -114,6 +160,8 @@ class Simulation {
   ContactHistoryMap history_cold_;           // keyed by (smaller id, larger id)
   std::vector<std::int64_t> particle_work_;  // per owned particle at the last rebuild, for load balancing
   std::vector<Vec3> reference_fractional_;   // owned s at the last build
+  std::vector<Vec3> rebuild_x_;              // owned x at the last build (for checkpoints)
+  Box rebuild_box_;                          // the box at the last build
   // Deterministic summation (params.deterministic): per-entry pair results and, per owned particle, the entries
   // that act on it in partner-id order (top bit set: the particle is the entry's partner j, so the force flips).
   PairResults pair_results_;
@@ -140,6 +188,7 @@ class Simulation {
   bool pending_good_ = false;
   std::int64_t last_good_step_ = 0;
   PhaseTimers timers_;
+  StepRequests posted_, agreed_;
 };
 
 }  // namespace rheodem::core

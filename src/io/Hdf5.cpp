@@ -1,6 +1,7 @@
 #include "io/Hdf5.hpp"
 
 #include <algorithm>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <numeric>
@@ -9,7 +10,7 @@ namespace rheodem::io::h5 {
 
 void silence_errors() {
   static const bool done = [] {
-    H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    if (!std::getenv("RHEODEM_HDF5_ERRORS")) H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
     return true;
   }();
   (void)done;
@@ -184,6 +185,96 @@ std::string read_string_dataset(hid_t parent, const std::string& name) {
   check(H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.data()), "reading dataset " + name);
   out.resize(std::strlen(out.c_str()));
   return out;
+}
+
+void write_rows(hid_t parent, const std::string& name, hid_t file_type, const std::vector<hsize_t>& dims,
+                hsize_t row_begin, hsize_t rows, const void* data, hid_t memory_type, bool checksum) {
+  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose,
+                     "creating the space of " + name);
+  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
+  const hsize_t row_elements = std::accumulate(dims.begin() + 1, dims.end(), hsize_t{1}, std::multiplies<>());
+  if (checksum && !dims.empty() && dims[0] > 0 && row_elements > 0) {
+    std::vector<hsize_t> chunk(dims);
+    const hsize_t element = H5Tget_size(file_type);
+    chunk[0] = std::clamp<hsize_t>((hsize_t{1} << 20) / (element * row_elements), 1, dims[0]);
+    check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
+    check(H5Pset_fletcher32(dcpl), "adding a checksum to " + name);
+  }
+  const Handle set(H5Dcreate2(parent, name.c_str(), file_type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+                   "creating dataset " + name);
+  if (dims.empty() || dims[0] == 0 || row_elements == 0) return;  // nothing to write (and no storage to write to)
+  const Handle file_space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+  const hsize_t elements = rows * row_elements;
+  const hsize_t memory_elements = std::max<hsize_t>(elements, 1);
+  const Handle memory(H5Screate_simple(1, &memory_elements, nullptr), H5Sclose, "creating a memory space");
+  if (elements == 0) {
+    check(H5Sselect_none(file_space), "selecting nothing");
+    check(H5Sselect_none(memory), "selecting nothing");
+  } else {
+    std::vector<hsize_t> start(dims.size(), 0), count(dims);
+    start[0] = row_begin;
+    count[0] = rows;
+    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+          "selecting rows of " + name);
+  }
+  const Handle dxpl = collective_transfer();
+  check(H5Dwrite(set, memory_type, memory, file_space, dxpl, data), "writing " + name);
+}
+
+std::vector<hsize_t> shape(hid_t parent, const std::string& name) {
+  const Handle set = open_dataset(parent, name);
+  const Handle space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+  const int rank = H5Sget_simple_extent_ndims(space);
+  check(rank, "reading the rank of " + name);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+  check(H5Sget_simple_extent_dims(space, dims.data(), nullptr), "reading the shape of " + name);
+  return dims;
+}
+
+void read_rows(hid_t parent, const std::string& name, hsize_t row_begin, hsize_t rows, void* out, hid_t memory_type) {
+  const Handle set = open_dataset(parent, name);
+  const Handle file_space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+  const int rank = H5Sget_simple_extent_ndims(file_space);
+  check(rank, "reading the rank of " + name);
+  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
+  check(H5Sget_simple_extent_dims(file_space, dims.data(), nullptr), "reading the shape of " + name);
+  if (dims.empty() || row_begin + rows > dims[0]) throw Error("HDF5: " + name + " has fewer rows than expected");
+  const hsize_t elements = rows * std::accumulate(dims.begin() + 1, dims.end(), hsize_t{1}, std::multiplies<>());
+  if (elements == 0) return;
+  std::vector<hsize_t> start(dims.size(), 0), count(dims);
+  start[0] = row_begin;
+  count[0] = rows;
+  check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+        "selecting rows of " + name);
+  const Handle memory(H5Screate_simple(1, &elements, nullptr), H5Sclose, "creating a memory space");
+  check(H5Dread(set, memory_type, memory, file_space, H5P_DEFAULT, out), "reading " + name);
+}
+
+std::int64_t read_int_attribute(hid_t object, const std::string& name) {
+  const Handle a(H5Aopen(object, name.c_str(), H5P_DEFAULT), H5Aclose, "opening attribute " + name);
+  std::int64_t value = 0;
+  check(H5Aread(a, H5T_NATIVE_INT64, &value), "reading attribute " + name);
+  return value;
+}
+
+double read_double_attribute(hid_t object, const std::string& name) {
+  const Handle a(H5Aopen(object, name.c_str(), H5P_DEFAULT), H5Aclose, "opening attribute " + name);
+  double value = 0;
+  check(H5Aread(a, H5T_NATIVE_DOUBLE, &value), "reading attribute " + name);
+  return value;
+}
+
+AppendableDataset AppendableDataset::open(hid_t parent, const std::string& name, hsize_t keep) {
+  AppendableDataset d;
+  d.name_ = name;
+  d.dataset_ = open_dataset(parent, name);
+  std::vector<hsize_t> dims = shape(parent, name);
+  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer records than expected");
+  d.record_.assign(dims.begin() + 1, dims.end());
+  dims[0] = keep;
+  check(H5Dset_extent(d.dataset_, dims.data()), "shrinking " + name);
+  d.records_ = keep;
+  return d;
 }
 
 AppendableDataset::AppendableDataset(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record)

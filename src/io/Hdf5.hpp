@@ -82,6 +82,18 @@ std::string read_string_dataset(hid_t parent, const std::string& name);
 /// Collective transfer property list.
 Handle collective_transfer();
 
+/// Collective: creates dataset `name` of shape `dims` and writes this rank's rows [row_begin, row_begin + rows) of
+/// its first axis from `data` (row-major). With `checksum` the data are chunked with a Fletcher-32 checksum, so that
+/// damaged bytes make the read fail instead of returning wrong numbers.
+void write_rows(hid_t parent, const std::string& name, hid_t file_type, const std::vector<hsize_t>& dims,
+                hsize_t row_begin, hsize_t rows, const void* data, hid_t memory_type, bool checksum = false);
+/// The shape of dataset `name`.
+std::vector<hsize_t> shape(hid_t parent, const std::string& name);
+/// Reads rows [row_begin, row_begin + rows) of the first axis of dataset `name` into `out` (this rank alone).
+void read_rows(hid_t parent, const std::string& name, hsize_t row_begin, hsize_t rows, void* out, hid_t memory_type);
+std::int64_t read_int_attribute(hid_t object, const std::string& name);
+double read_double_attribute(hid_t object, const std::string& name);
+
 /// A dataset growing along its first axis by whole records, each record of shape `record` (e.g. {N, 3} for one
 /// frame of positions, {} for one scalar). Chunked one record (capped at ~1 MiB) at a time.
 class AppendableDataset {
@@ -94,6 +106,8 @@ class AppendableDataset {
   /// rows × the rest of the record).
   void append(const void* data, hsize_t row_begin, hsize_t rows, hid_t memory_type);
   hsize_t records() const { return records_; }
+  /// Opens an existing dataset made by the constructor, keeping its first `keep` records (dropping later ones).
+  static AppendableDataset open(hid_t parent, const std::string& name, hsize_t keep);
 
  private:
   Handle dataset_;

@@ -42,21 +42,78 @@ void RunFile::append_time(Series& s, std::int64_t step, double time) {
   s.time.append(&time, 0, mine, H5T_NATIVE_DOUBLE);
 }
 
-RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info)
-    : comm_(comm), path_(path), observables_every_(std::max<std::int64_t>(1, info.observables_every)) {
-  MPI_Comm_rank(comm_, &rank_);
-  MPI_Comm_size(comm_, &size_);
-
+void RunFile::set_rows(const core::ParticleStore& store) {
   // The id table: every id once, ascending. Exchanged as doubles (exact up to 2^53).
   std::vector<double> mine;
   for (std::size_t i = 0; i < store.n_owned(); ++i) mine.push_back(static_cast<double>(store.id[i]));
   for (const double id : allgather(comm_, mine)) ids_.push_back(static_cast<std::int64_t>(id));
   std::sort(ids_.begin(), ids_.end());
   if (std::adjacent_find(ids_.begin(), ids_.end()) != ids_.end())
-    throw h5::Error(path + ": particle ids are not unique");
+    throw h5::Error(path_ + ": particle ids are not unique");
   const std::size_t n = ids_.size();
   row_begin_ = n * static_cast<std::size_t>(rank_) / static_cast<std::size_t>(size_);
   row_end_ = n * static_cast<std::size_t>(rank_ + 1) / static_cast<std::size_t>(size_);
+}
+
+RunFile::Series RunFile::open_series(hid_t parent, const std::string& name, std::int64_t resume_step) {
+  const h5::Handle group = h5::open_group(parent, name);
+  const hsize_t records = h5::shape(group, "step").at(0);
+  std::vector<std::int64_t> steps(records);
+  h5::read_rows(group, "step", 0, records, steps.data(), H5T_NATIVE_INT64);
+  // Steps ascend: keep those up to the checkpoint.
+  const auto keep = static_cast<hsize_t>(std::upper_bound(steps.begin(), steps.end(), resume_step) - steps.begin());
+  Series s;
+  s.step = h5::AppendableDataset::open(group, "step", keep);
+  s.time = h5::AppendableDataset::open(group, "time", keep);
+  s.value = h5::AppendableDataset::open(group, "value", keep);
+  return s;
+}
+
+RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info,
+                 std::int64_t resume_step)
+    : comm_(comm), path_(path), observables_every_(std::max<std::int64_t>(1, info.observables_every)) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+  set_rows(store);
+  file_ = h5::open_file(path, comm_, true);
+  if (!h5::exists(file_, "particles/all/id") || !h5::exists(file_, "observables/stress_total"))
+    throw h5::Error(path + ": not a rheodem run file");
+  std::vector<std::int64_t> ids(ids_.size());
+  if (h5::shape(file_, "particles/all/id") != std::vector<hsize_t>{ids_.size()})
+    throw h5::Error(path + ": holds another number of particles than the checkpoint");
+  h5::read_rows(file_, "particles/all/id", 0, ids.size(), ids.data(), H5T_NATIVE_INT64);
+  if (ids != ids_) throw h5::Error(path + ": holds other particle ids than the checkpoint");
+  const h5::Handle all = h5::open_group(file_, "particles/all");
+  const h5::Handle box = h5::open_group(all, "box");
+  box_ = open_series(box, "edges", resume_step);
+  position_ = open_series(all, "position", resume_step);
+  image_ = open_series(all, "image", resume_step);
+  velocity_ = open_series(all, "velocity", resume_step);
+  omega_ = open_series(all, "angular_velocity", resume_step);
+  force_ = open_series(all, "force", resume_step);
+  frames_ = static_cast<std::int64_t>(position_.step.records());
+  const h5::Handle observables = h5::open_group(file_, "observables");
+  stress_contact_ = open_series(observables, "stress_contact", resume_step);
+  stress_fluid_ = open_series(observables, "stress_fluid", resume_step);
+  stress_kinetic_ = open_series(observables, "stress_kinetic", resume_step);
+  stress_total_ = open_series(observables, "stress_total", resume_step);
+  strain_ = open_series(observables, "strain", resume_step);
+  contacts_ = open_series(observables, "contacts", resume_step);
+  lubricated_ = open_series(observables, "lubricated_pairs", resume_step);
+  last_observable_step_ = -1;
+  const hsize_t kept = stress_total_.step.records();
+  if (kept > 0) {
+    h5::read_rows(observables, "stress_total/step", kept - 1, 1, &last_observable_step_, H5T_NATIVE_INT64);
+  }
+  flush();
+}
+
+RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info)
+    : comm_(comm), path_(path), observables_every_(std::max<std::int64_t>(1, info.observables_every)) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+  set_rows(store);
+  const std::size_t n = ids_.size();
   const hsize_t rows = row_end_ - row_begin_;
 
   file_ = h5::create_file(path, comm_);
@@ -240,7 +297,7 @@ void RunFile::write_observables(std::span<const core::StressSample> samples) {
   const hsize_t rows = rank_ == 0 ? 3 : 0, one = rank_ == 0 ? 1 : 0;
   for (; samples_written_ < samples.size(); ++samples_written_) {
     const core::StressSample& s = samples[samples_written_];
-    if (s.step % observables_every_ != 0) continue;
+    if (s.step % observables_every_ != 0 || s.step <= last_observable_step_) continue;
     const core::Tensor3 total = s.total();
     const std::pair<Series*, const core::Tensor3*> tensors[4] = {{&stress_contact_, &s.contact},
                                                                  {&stress_fluid_, &s.fluid},

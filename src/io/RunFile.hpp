@@ -35,6 +35,12 @@ class RunFile {
   /// `store` on every rank; their ids fix the row order for the whole run.
   RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info);
 
+  /// Collective: reopens the run file of a run continued from a checkpoint at `resume_step`, dropping any record
+  /// written after that step (the continued run writes them again). Throws h5::Error when the file is missing,
+  /// damaged or holds other particles.
+  RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info,
+          std::int64_t resume_step);
+
   /// Collective: one trajectory frame (positions, images, velocities, angular velocities, forces, box).
   void write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store);
   /// Collective: appends the stress samples (identical on every rank) not yet written whose step is a multiple of
@@ -52,6 +58,10 @@ class RunFile {
   };
   Series make_series(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record);
   void append_time(Series& s, std::int64_t step, double time);
+  /// The id table and this rank's rows, from the owned particles of every rank.
+  void set_rows(const core::ParticleStore& store);
+  /// An existing series, keeping its records up to `resume_step`.
+  Series open_series(hid_t parent, const std::string& name, std::int64_t resume_step);
 
   MPI_Comm comm_;
   int rank_ = 0, size_ = 1;
@@ -62,6 +72,7 @@ class RunFile {
   std::int64_t observables_every_ = 1;
   std::int64_t frames_ = 0;
   std::size_t samples_written_ = 0;
+  std::int64_t last_observable_step_ = -1;  ///< records up to this step were in the file when it was reopened
 
   Series box_, position_, image_, velocity_, omega_, force_;
   Series stress_contact_, stress_fluid_, stress_kinetic_, stress_total_, strain_, contacts_, lubricated_;

@@ -52,10 +52,15 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
   json.value("St", eta > 0.0 ? gammadot / eta : inf);  // written as null when there is no fluid
   json.value("N", static_cast<std::int64_t>(r.n_particles));
   json.value("steps", r.steps).value("strain", r.strain).value("dt", r.dt);
+  json.value("steps_wanted", r.steps_wanted).value("completed", r.completed);
+  if (!r.stopped_by.empty()) json.value("stopped_by", r.stopped_by);
+  if (r.restarted_from_step >= 0) json.value("restarted_from_step", r.restarted_from_step);
+  json.value("steps_this_run", r.steps_this_run);
   json.value("wall_seconds", r.wall_seconds);
-  json.value(
-      "particle_steps_per_second",
-      r.wall_seconds > 0 ? static_cast<double>(r.n_particles) * static_cast<double>(r.steps) / r.wall_seconds : 0.0);
+  json.value("particle_steps_per_second",
+             r.wall_seconds > 0
+                 ? static_cast<double>(r.n_particles) * static_cast<double>(r.steps_this_run) / r.wall_seconds
+                 : 0.0);
   if (r.steady) {
     const auto& s = *r.steady;
     put_mean_error(json, "sigma_xy", s.sigma_xy);
@@ -109,6 +114,7 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("frames", r.run_file_frames)
       .value("frame_seconds", r.run_file_seconds)
       .end_object();
+  json.begin_object("checkpoint").value("written", r.checkpoints).value("seconds", r.checkpoint_seconds).end_object();
   json.value("neighbor_rebuilds", r.rebuilds);
   json.value("neighbor_pairs_per_particle", r.neighbor_pairs_per_particle);
   json.value("ranks", static_cast<std::int64_t>(r.ranks));

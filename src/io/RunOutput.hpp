@@ -20,8 +20,15 @@ struct RunReport {
   double phi = 0.0;
   core::Vec3 box_lengths;
   double box_tilt = 0.0;
-  double strain = 0.0;  ///< accumulated strain at the end
-  std::int64_t steps = 0;
+  double strain = 0.0;                    ///< accumulated strain at the end
+  std::int64_t steps = 0;                 ///< steps done in all (the run's step count at the end)
+  std::int64_t steps_this_run = 0;        ///< of which this invocation did (fewer when continued from a checkpoint)
+  std::int64_t steps_wanted = 0;          ///< from run.steps or run.strain
+  std::int64_t restarted_from_step = -1;  ///< the checkpoint's step, or −1 for a fresh run
+  bool completed = true;                  ///< false when stopped by a signal before steps_wanted
+  std::string stopped_by;                 ///< the signal that stopped it ("SIGTERM"), empty otherwise
+  std::int64_t checkpoints = 0;           ///< checkpoints written by this invocation
+  double checkpoint_seconds = 0.0;        ///< wall time spent writing them (part of timers.output)
   double dt = 0.0;
   core::TimeStepLimits dt_limits;
   double wall_seconds = 0.0;

@@ -208,6 +208,24 @@ const std::vector<KeySpec>& key_table() {
          if (v.i < 1) out_of_range("must be >= 1");
          s.observables_every = v.i;
        }},
+      {"output.pairs_every", Kind::Integer, "0",
+       "steps between pair records (contact and lubrication network) in run.h5 (0: none), >= 0",
+       [](Scene& s, const Value& v) {
+         if (v.i < 0) out_of_range("must be >= 0");
+         s.pairs_every = v.i;
+       }},
+      {"output.checkpoint_every", Kind::Integer, "0",
+       "steps between checkpoints in DIR/checkpoint.h5 (0: only at the end and on SIGTERM), >= 0",
+       [](Scene& s, const Value& v) {
+         if (v.i < 0) out_of_range("must be >= 0");
+         s.checkpoint_every = v.i;
+       }},
+      {"output.checkpoint_seconds", Kind::Float, "1800",
+       "wall-clock seconds between checkpoints (0: none by time), >= 0",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && std::isfinite(v.f))) out_of_range("must be a finite number >= 0");
+         s.checkpoint_seconds = v.f;
+       }},
   };
   return table;
 }
@@ -447,7 +465,8 @@ std::string resolved_scene_toml(const Scene& s, double dt) {
   out << "[parallel]\ndeterministic = " << boolean(s.deterministic) << "\ndecomposition = " << quoted(s.decomposition)
       << "\nrebalance_every = " << s.rebalance_every << "\nrebalance_threshold = " << s.rebalance_threshold << "\n";
   out << "[output]\ntrajectory_every = " << s.trajectory_interval(dt)
-      << "\nobservables_every = " << s.observables_interval() << "\n";
+      << "\nobservables_every = " << s.observables_interval() << "\npairs_every = " << s.pairs_every
+      << "\ncheckpoint_every = " << s.checkpoint_every << "\ncheckpoint_seconds = " << s.checkpoint_seconds << "\n";
   return out.str();
 }
 

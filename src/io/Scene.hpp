@@ -65,6 +65,9 @@ struct Scene {
   std::optional<std::int64_t> trajectory_every;  ///< steps between frames; from trajectory_strain when absent
   double trajectory_strain = 0.05;
   std::optional<std::int64_t> observables_every;  ///< steps between stress records; run.sample_every when absent
+  std::int64_t pairs_every = 0;                   ///< steps between pair records (0: none)
+  std::int64_t checkpoint_every = 0;              ///< steps between checkpoints (0: at the end and on SIGTERM only)
+  double checkpoint_seconds = 1800.0;             ///< wall-clock seconds between checkpoints (0: none by time)
 
   /// Steps between trajectory frames (0: none) for time step dt.
   std::int64_t trajectory_interval(double time_step) const;

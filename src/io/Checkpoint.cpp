@@ -1,0 +1,400 @@
+#include "io/Checkpoint.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <unordered_set>
+
+#include "io/Hdf5.hpp"
+
+namespace rheodem::io {
+
+namespace {
+
+#ifndef RHEODEM_VERSION
+#define RHEODEM_VERSION "unknown"
+#endif
+
+constexpr std::size_t kSampleWidth = 31;  // time, strain, σ^C (9), σ^F (9), σ^V (9), contacts, lubricated
+
+std::vector<double> box_record(const core::BoxState& b) {
+  return {
+      b.lengths.x, b.lengths.y, b.lengths.z, b.tilt, b.shear_rate, b.total_strain, static_cast<double>(b.flip_count)};
+}
+
+core::BoxState box_from_record(const std::vector<double>& r) {
+  core::BoxState b;
+  b.lengths = {r[0], r[1], r[2]};
+  b.tilt = r[3];
+  b.shear_rate = r[4];
+  b.total_strain = r[5];
+  b.flip_count = static_cast<long>(r[6]);
+  return b;
+}
+
+std::vector<double> flatten(const std::vector<core::Vec3>& v) {
+  std::vector<double> out(3 * v.size());
+  for (std::size_t i = 0; i < v.size(); ++i) out[3 * i] = v[i].x, out[3 * i + 1] = v[i].y, out[3 * i + 2] = v[i].z;
+  return out;
+}
+
+/// Every rank learns whether any rank failed; all throw the first failing rank's message together, so that no
+/// rank is left waiting in a collective call.
+void agree(MPI_Comm comm, const std::string& error) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  int first = error.empty() ? size : rank;
+  MPI_Allreduce(MPI_IN_PLACE, &first, 1, MPI_INT, MPI_MIN, comm);
+  if (first == size) return;
+  int length = static_cast<int>(error.size());
+  MPI_Bcast(&length, 1, MPI_INT, first, comm);
+  std::string message = error;
+  message.resize(static_cast<std::size_t>(length));
+  MPI_Bcast(message.data(), length, MPI_CHAR, first, comm);
+  throw CheckpointError(message);
+}
+
+std::string unusable(const std::string& path, const std::string& why) {
+  return path + " is not a usable rheodem checkpoint: " + why;
+}
+
+/// Opens the file and checks that it is a checkpoint of a version this code reads.
+h5::Handle open_checkpoint(MPI_Comm comm, const std::string& path) {
+  std::string error;
+  h5::Handle file;
+  try {
+    file = h5::open_file(path, comm, false);
+    if (H5Aexists(file, "format") <= 0 || h5::read_string_attribute(file, "format") != kCheckpointFormat) {
+      error = unusable(path, "an HDF5 file without the rheodem checkpoint layout (no format = \"" +
+                                 std::string(kCheckpointFormat) + "\" attribute)");
+    } else if (const std::int64_t version = h5::read_int_attribute(file, "format_version");
+               version != kCheckpointVersion) {
+      error = unusable(path, "format version " + std::to_string(version) + ", this rheodem reads version " +
+                                 std::to_string(kCheckpointVersion));
+    }
+  } catch (const h5::Error& e) {
+    error = unusable(path, e.what());
+  }
+  agree(comm, error);
+  return file;
+}
+
+CheckpointMeta read_meta(hid_t file) {
+  CheckpointMeta meta;
+  meta.scene_text = h5::read_string_dataset(file, "scene");
+  meta.scene_resolved = h5::read_string_dataset(file, "scene_resolved");
+  meta.scene_file = h5::read_string_attribute(file, "scene_file");
+  meta.dt = h5::read_double_attribute(file, "dt");
+  meta.step = h5::read_int_attribute(file, "step");
+  meta.particles = h5::read_int_attribute(file, "particles");
+  meta.ranks = h5::read_int_attribute(file, "ranks");
+  if (meta.particles < 1 || meta.ranks < 1 || meta.step < 0 || !(meta.dt > 0.0))
+    throw h5::Error("implausible step, particle count, rank count or dt");
+  return meta;
+}
+
+}  // namespace
+
+void write_checkpoint(MPI_Comm comm, const std::string& path, const core::SimulationCheckpoint& local,
+                      const CheckpointMeta& meta, const comm::DecompositionState& decomposition) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  const bool root = rank == 0;
+  const std::string tmp = path + ".tmp";
+  {
+    const h5::Handle file = h5::create_file(tmp, comm);
+    h5::write_attribute(file, "format", std::string(kCheckpointFormat));
+    h5::write_attribute(file, "format_version", kCheckpointVersion);
+    h5::write_attribute(file, "rheodem_version", std::string(RHEODEM_VERSION));
+    h5::write_attribute(file, "scene_file", meta.scene_file);
+    h5::write_attribute(file, "dt", meta.dt);
+    h5::write_attribute(file, "step", local.step);
+    h5::write_attribute(file, "rebuilds", local.rebuilds);
+    h5::write_attribute(file, "ranks", static_cast<std::int64_t>(size));
+    h5::write_attribute(file, "random_numbers",
+                        std::string("none drawn after the initial packing (particles.seed): nothing to restore"));
+    h5::write_string_dataset(file, "scene", meta.scene_text, root);
+    h5::write_string_dataset(file, "scene_resolved", meta.scene_resolved, root);
+
+    const h5::Handle box = h5::create_group(file, "box");
+    const std::vector<double> now = box_record(local.box), rebuild = box_record(local.rebuild_box);
+    h5::write_rows(box, "now", H5T_IEEE_F64LE, {now.size()}, 0, root ? now.size() : 0, now.data(), H5T_NATIVE_DOUBLE);
+    h5::write_rows(box, "rebuild", H5T_IEEE_F64LE, {rebuild.size()}, 0, root ? rebuild.size() : 0, rebuild.data(),
+                   H5T_NATIVE_DOUBLE);
+
+    // Particle and history rows: rank r's block after those of ranks < r.
+    auto layout = [&](std::int64_t mine, std::vector<std::int64_t>& counts) {
+      counts.assign(static_cast<std::size_t>(size), 0);
+      MPI_Allgather(&mine, 1, MPI_INT64_T, counts.data(), 1, MPI_INT64_T, comm);
+      std::int64_t offset = 0;
+      for (int r = 0; r < rank; ++r) offset += counts[static_cast<std::size_t>(r)];
+      std::int64_t total = 0;
+      for (const auto c : counts) total += c;
+      return std::pair<hsize_t, hsize_t>{static_cast<hsize_t>(offset), static_cast<hsize_t>(total)};
+    };
+    std::vector<std::int64_t> counts;
+    const hsize_t n = local.id.size();
+    const auto [offset, total] = layout(static_cast<std::int64_t>(n), counts);
+    h5::write_attribute(file, "particles", static_cast<std::int64_t>(total));
+    const h5::Handle particles = h5::create_group(file, "particles");
+    h5::write_rows(particles, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
+                   H5T_NATIVE_INT64);
+    h5::write_rows(particles, "id", H5T_STD_I64LE, {total}, offset, n, local.id.data(), H5T_NATIVE_INT64, true);
+    h5::write_rows(particles, "diameter", H5T_IEEE_F64LE, {total}, offset, n, local.diameter.data(), H5T_NATIVE_DOUBLE,
+                   true);
+    const std::pair<const char*, const std::vector<core::Vec3>*> vectors[] = {
+        {"position", &local.x},  {"position_at_rebuild", &local.x_rebuild},
+        {"velocity", &local.v},  {"angular_velocity", &local.omega},
+        {"force", &local.force}, {"torque", &local.torque}};
+    for (const auto& [name, field] : vectors) {
+      const std::vector<double> flat = flatten(*field);
+      h5::write_rows(particles, name, H5T_IEEE_F64LE, {total, 3}, offset, n, flat.data(), H5T_NATIVE_DOUBLE, true);
+    }
+    std::vector<std::int32_t> image(3 * n);
+    for (std::size_t i = 0; i < n; ++i)
+      image[3 * i] = local.image[i].x, image[3 * i + 1] = local.image[i].y, image[3 * i + 2] = local.image[i].z;
+    h5::write_rows(particles, "image", H5T_STD_I32LE, {total, 3}, offset, n, image.data(), H5T_NATIVE_INT32, true);
+
+    const hsize_t m = local.history.size();
+    const auto [h_offset, h_total] = layout(static_cast<std::int64_t>(m), counts);
+    const h5::Handle history = h5::create_group(file, "contact_history");
+    h5::write_rows(history, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
+                   H5T_NATIVE_INT64);
+    std::vector<std::int64_t> pairs(2 * m);
+    std::vector<double> values(3 * m);
+    for (std::size_t k = 0; k < m; ++k) {
+      const auto& [key, u] = local.history[k];
+      pairs[2 * k] = core::key_first_id(key);
+      pairs[2 * k + 1] = static_cast<std::int64_t>(key & 0xffffffffu);
+      values[3 * k] = u.x, values[3 * k + 1] = u.y, values[3 * k + 2] = u.z;
+    }
+    h5::write_rows(history, "pair", H5T_STD_I64LE, {h_total, 2}, h_offset, m, pairs.data(), H5T_NATIVE_INT64, true);
+    h5::write_rows(history, "tangential_displacement", H5T_IEEE_F64LE, {h_total, 3}, h_offset, m, values.data(),
+                   H5T_NATIVE_DOUBLE, true);
+
+    // Per rank: the last force evaluation's largest overlap and its pair (checked at the next step).
+    const double overlap[3] = {local.max_overlap, static_cast<double>(local.worst_i_id),
+                               static_cast<double>(local.worst_j_id)};
+    h5::write_rows(file, "max_overlap", H5T_IEEE_F64LE, {static_cast<hsize_t>(size), 3}, static_cast<hsize_t>(rank), 1,
+                   overlap, H5T_NATIVE_DOUBLE);
+
+    const hsize_t s = local.samples.size();
+    std::vector<std::int64_t> sample_step(s);
+    std::vector<double> sample_values(kSampleWidth * s);
+    for (std::size_t k = 0; k < s; ++k) {
+      const core::StressSample& x = local.samples[k];
+      sample_step[k] = x.step;
+      double* out = &sample_values[kSampleWidth * k];
+      out[0] = x.time, out[1] = x.strain;
+      std::copy(x.contact.t.begin(), x.contact.t.end(), out + 2);
+      std::copy(x.fluid.t.begin(), x.fluid.t.end(), out + 11);
+      std::copy(x.kinetic.t.begin(), x.kinetic.t.end(), out + 20);
+      out[29] = static_cast<double>(x.contacts);
+      out[30] = static_cast<double>(x.lubricated);
+    }
+    const h5::Handle samples = h5::create_group(file, "stress_samples");
+    h5::write_rows(samples, "step", H5T_STD_I64LE, {s}, 0, root ? s : 0, sample_step.data(), H5T_NATIVE_INT64, true);
+    h5::write_rows(samples, "value", H5T_IEEE_F64LE, {s, kSampleWidth}, 0, root ? s : 0, sample_values.data(),
+                   H5T_NATIVE_DOUBLE, true);
+
+    const h5::Handle dec = h5::create_group(file, "decomposition");
+    h5::write_attribute(dec, "cells", std::span<const int>(decomposition.cells));
+    h5::write_attribute(dec, "rebuilds_since_check", static_cast<std::int64_t>(decomposition.rebuilds_since_check));
+    h5::write_attribute(dec, "repartitions", static_cast<std::int64_t>(decomposition.repartitions));
+    const hsize_t cells = decomposition.rank_of_cell.size();
+    h5::write_rows(dec, "rank_of_cell", H5T_STD_I32LE, {cells}, 0, root ? cells : 0, decomposition.rank_of_cell.data(),
+                   H5T_NATIVE_INT);
+  }  // closed (collectively) before it is renamed
+  MPI_Barrier(comm);
+  if (root) {
+    // On disk before it replaces the previous checkpoint, so that not even a crash of the node loses both.
+    const int fd = ::open(tmp.c_str(), O_RDONLY);
+    if (fd >= 0) {
+      ::fsync(fd);
+      ::close(fd);
+    }
+    std::filesystem::rename(tmp, path);
+  }
+  MPI_Barrier(comm);
+}
+
+CheckpointMeta read_checkpoint_meta(MPI_Comm comm, const std::string& path) {
+  const h5::Handle file = open_checkpoint(comm, path);
+  std::string error;
+  CheckpointMeta meta;
+  try {
+    meta = read_meta(file);
+  } catch (const h5::Error& e) {
+    error = unusable(path, e.what());
+  }
+  agree(comm, error);
+  return meta;
+}
+
+RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
+                              const std::function<bool(const core::Vec3&, const core::Box&)>& owns) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  const h5::Handle file = open_checkpoint(comm, path);
+  RestoredState out;
+  std::string error;
+  std::int64_t expected = 0;
+  try {
+    const CheckpointMeta meta = read_meta(file);
+    expected = meta.particles;
+    core::SimulationCheckpoint& c = out.local;
+    c.step = meta.step;
+    c.rebuilds = h5::read_int_attribute(file, "rebuilds");
+    {
+      const h5::Handle box = h5::open_group(file, "box");
+      std::vector<double> record(7);
+      h5::read_rows(box, "now", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
+      c.box = box_from_record(record);
+      h5::read_rows(box, "rebuild", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
+      c.rebuild_box = box_from_record(record);
+    }
+    out.same_layout = meta.ranks == size;
+
+    const h5::Handle particles = h5::open_group(file, "particles");
+    const auto n_total = static_cast<hsize_t>(meta.particles);
+    std::vector<std::int64_t> counts(static_cast<std::size_t>(meta.ranks));
+    h5::read_rows(particles, "rank_counts", 0, counts.size(), counts.data(), H5T_NATIVE_INT64);
+    std::int64_t sum = 0;
+    for (const auto k : counts) sum += k;
+    if (sum != meta.particles)
+      throw h5::Error("the rank blocks hold " + std::to_string(sum) + " particles, not " +
+                      std::to_string(meta.particles));
+    for (const char* name : {"id", "diameter", "position", "position_at_rebuild", "velocity", "angular_velocity",
+                             "force", "torque", "image"}) {
+      const auto dims = h5::shape(particles, name);
+      if (dims.empty() || dims[0] != n_total)
+        throw h5::Error("particles/" + std::string(name) + " does not hold " + std::to_string(n_total) + " rows");
+    }
+    hsize_t begin = 0, rows = n_total;
+    if (out.same_layout) {
+      begin = 0;
+      for (int r = 0; r < rank; ++r) begin += static_cast<hsize_t>(counts[static_cast<std::size_t>(r)]);
+      rows = static_cast<hsize_t>(counts[static_cast<std::size_t>(rank)]);
+    }
+    std::vector<std::int64_t> id(rows);
+    std::vector<double> diameter(rows);
+    std::vector<std::int32_t> image(3 * rows);
+    h5::read_rows(particles, "id", begin, rows, id.data(), H5T_NATIVE_INT64);
+    h5::read_rows(particles, "diameter", begin, rows, diameter.data(), H5T_NATIVE_DOUBLE);
+    h5::read_rows(particles, "image", begin, rows, image.data(), H5T_NATIVE_INT32);
+    std::vector<double> fields[6];
+    const char* names[6] = {"position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque"};
+    for (int f = 0; f < 6; ++f) {
+      fields[f].resize(3 * rows);
+      h5::read_rows(particles, names[f], begin, rows, fields[f].data(), H5T_NATIVE_DOUBLE);
+    }
+    const core::Box rebuild_box = core::Box::from_state(c.rebuild_box);
+    std::unordered_set<std::int64_t> mine;
+    auto vec = [&](int f, std::size_t i) {
+      return core::Vec3{fields[f][3 * i], fields[f][3 * i + 1], fields[f][3 * i + 2]};
+    };
+    for (std::size_t i = 0; i < rows; ++i) {
+      if (!(diameter[i] > 0.0) || !std::isfinite(diameter[i]))
+        throw h5::Error("particle " + std::to_string(id[i]) + " has diameter " + std::to_string(diameter[i]));
+      for (int f = 0; f < 6; ++f)
+        for (int a = 0; a < 3; ++a)
+          if (!std::isfinite(fields[f][3 * i + static_cast<std::size_t>(a)]))
+            throw h5::Error("particle " + std::to_string(id[i]) + " has a non-finite " + names[f]);
+      if (!out.same_layout && !owns(vec(1, i), rebuild_box)) continue;
+      if (!mine.insert(id[i]).second) throw h5::Error("particle id " + std::to_string(id[i]) + " appears twice");
+      c.id.push_back(id[i]);
+      c.diameter.push_back(diameter[i]);
+      c.x.push_back(vec(0, i));
+      c.x_rebuild.push_back(vec(1, i));
+      c.v.push_back(vec(2, i));
+      c.omega.push_back(vec(3, i));
+      c.force.push_back(vec(4, i));
+      c.torque.push_back(vec(5, i));
+      c.image.push_back({image[3 * i], image[3 * i + 1], image[3 * i + 2]});
+    }
+
+    const h5::Handle history = h5::open_group(file, "contact_history");
+    std::vector<std::int64_t> h_counts(static_cast<std::size_t>(meta.ranks));
+    h5::read_rows(history, "rank_counts", 0, h_counts.size(), h_counts.data(), H5T_NATIVE_INT64);
+    hsize_t h_begin = 0, h_rows = 0;
+    for (const auto k : h_counts) h_rows += static_cast<hsize_t>(k);
+    if (h5::shape(history, "pair")[0] != h_rows || h5::shape(history, "tangential_displacement")[0] != h_rows)
+      throw h5::Error("contact_history does not hold the rows its rank_counts say");
+    if (out.same_layout) {
+      for (int r = 0; r < rank; ++r) h_begin += static_cast<hsize_t>(h_counts[static_cast<std::size_t>(r)]);
+      h_rows = static_cast<hsize_t>(h_counts[static_cast<std::size_t>(rank)]);
+    }
+    std::vector<std::int64_t> pairs(2 * h_rows);
+    std::vector<double> values(3 * h_rows);
+    h5::read_rows(history, "pair", h_begin, h_rows, pairs.data(), H5T_NATIVE_INT64);
+    h5::read_rows(history, "tangential_displacement", h_begin, h_rows, values.data(), H5T_NATIVE_DOUBLE);
+    for (std::size_t k = 0; k < h_rows; ++k) {
+      if (!mine.count(pairs[2 * k])) {
+        if (out.same_layout) throw h5::Error("a contact-history entry of a particle the rank does not own");
+        continue;
+      }
+      c.history.push_back({core::pair_key(pairs[2 * k], pairs[2 * k + 1]),
+                           core::Vec3{values[3 * k], values[3 * k + 1], values[3 * k + 2]}});
+    }
+
+    std::vector<double> overlap(3 * static_cast<std::size_t>(meta.ranks));
+    h5::read_rows(file, "max_overlap", 0, static_cast<hsize_t>(meta.ranks), overlap.data(), H5T_NATIVE_DOUBLE);
+    std::size_t worst = out.same_layout ? static_cast<std::size_t>(rank) : 0;
+    if (!out.same_layout)
+      for (std::size_t r = 0; r < static_cast<std::size_t>(meta.ranks); ++r)
+        if (overlap[3 * r] > overlap[3 * worst]) worst = r;
+    if (out.same_layout || rank == 0) {
+      c.max_overlap = overlap[3 * worst];
+      c.worst_i_id = static_cast<std::int64_t>(overlap[3 * worst + 1]);
+      c.worst_j_id = static_cast<std::int64_t>(overlap[3 * worst + 2]);
+    }
+
+    const h5::Handle samples = h5::open_group(file, "stress_samples");
+    const hsize_t s = h5::shape(samples, "step")[0];
+    std::vector<std::int64_t> sample_step(s);
+    std::vector<double> sample_values(kSampleWidth * s);
+    h5::read_rows(samples, "step", 0, s, sample_step.data(), H5T_NATIVE_INT64);
+    h5::read_rows(samples, "value", 0, s, sample_values.data(), H5T_NATIVE_DOUBLE);
+    for (std::size_t k = 0; k < s; ++k) {
+      core::StressSample x;
+      const double* in = &sample_values[kSampleWidth * k];
+      x.step = sample_step[k];
+      x.time = in[0], x.strain = in[1];
+      std::copy(in + 2, in + 11, x.contact.t.begin());
+      std::copy(in + 11, in + 20, x.fluid.t.begin());
+      std::copy(in + 20, in + 29, x.kinetic.t.begin());
+      x.contacts = static_cast<std::int64_t>(in[29]);
+      x.lubricated = static_cast<std::int64_t>(in[30]);
+      c.samples.push_back(x);
+    }
+
+    const h5::Handle dec = h5::open_group(file, "decomposition");
+    out.decomposition.rebuilds_since_check = static_cast<int>(h5::read_int_attribute(dec, "rebuilds_since_check"));
+    out.decomposition.repartitions = static_cast<int>(h5::read_int_attribute(dec, "repartitions"));
+    {
+      const h5::Handle a(H5Aopen(dec, "cells", H5P_DEFAULT), H5Aclose, "opening attribute cells");
+      h5::check(H5Aread(a, H5T_NATIVE_INT, out.decomposition.cells.data()), "reading attribute cells");
+    }
+    const hsize_t cells = h5::shape(dec, "rank_of_cell")[0];
+    out.decomposition.rank_of_cell.resize(cells);
+    h5::read_rows(dec, "rank_of_cell", 0, cells, out.decomposition.rank_of_cell.data(), H5T_NATIVE_INT);
+  } catch (const h5::Error& e) {
+    error = unusable(path, e.what());
+  }
+  agree(comm, error);
+  // Every particle must have found exactly one owner.
+  std::int64_t kept = static_cast<std::int64_t>(out.local.id.size()), total = 0;
+  MPI_Allreduce(&kept, &total, 1, MPI_INT64_T, MPI_SUM, comm);
+  if (total != expected)
+    throw CheckpointError(
+        unusable(path, std::to_string(total) + " of its " + std::to_string(expected) + " particles found an owner"));
+  return out;
+}
+
+}  // namespace rheodem::io
