@@ -47,3 +47,11 @@ add_test(NAME "h5: run.h5 on 1, 2 and 3 ranks, identical frames, schema of docs/
                  ${PROJECT_SOURCE_DIR}/docs/output.md ${CMAKE_CURRENT_BINARY_DIR}/work/h5-run-file)
 set_tests_properties("h5: run.h5 on 1, 2 and 3 ranks, identical frames, schema of docs/output.md"
                      PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# Checkpoint/restart with real runs: bit-identical continuation on 1, 2, 3 ranks (and 1 -> 3 in deterministic
+# mode), SIGTERM, SIGKILL at random moments, damaged checkpoints.
+add_test(NAME "h5: checkpoint and restart bit for bit, SIGTERM, SIGKILL, damaged checkpoints"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_checkpoint.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/h5-checkpoint)
+set_tests_properties("h5: checkpoint and restart bit for bit, SIGTERM, SIGKILL, damaged checkpoints"
+                     PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 900)
