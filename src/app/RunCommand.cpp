@@ -270,6 +270,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   file_info.dt = params.dt;
   file_info.trajectory_every = trajectory_every;
   file_info.observables_every = scene.observables_interval();
+  file_info.pairs_every = scene.pairs_every;
   std::optional<io::RunFile> run_file_storage;
   if (resuming && std::filesystem::exists(path("run.h5"))) {
     try {
@@ -344,8 +345,17 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
           scene.checkpoint_seconds > 0.0 &&
           std::chrono::duration<double>(Clock::now() - last_checkpoint).count() >= scene.checkpoint_seconds;
       sim.post_requests(requests);
+      const bool pair_step = scene.pairs_every > 0 && (sim.step_count() + 1) % scene.pairs_every == 0;
+      if (pair_step) sim.record_pairs_next_step();
       sim.step();
       const std::int64_t step = sim.step_count();
+      if (pair_step) {
+        const auto t0 = Clock::now();
+        run_file.write_pairs(step, sim.time(), sim.pair_records());
+        const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
+        sim.timers().output += spent;
+        frame_seconds += spent;
+      }
       if (trajectory_every > 0 && step % trajectory_every == 0) write_frame();
       const core::StepRequests& agreed = sim.agreed_requests();
       if (agreed.stop) {

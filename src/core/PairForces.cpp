@@ -117,6 +117,10 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
       if constexpr (Tally) {
         local.contact.add_outer(r_ij, f_contact);
         if constexpr (Lubrication) local.fluid.add_outer(r_ij, f_fluid);
+        if (tally->records) {
+          tally->records->push_back(
+              {store.id[i], store.id[j], g.n, h, f_contact, f_fluid, v_ij, Friction ? ut[k] : Vec3{}});
+        }
       }
     }
     if constexpr (!Deterministic) {

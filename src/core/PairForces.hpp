@@ -20,12 +20,26 @@
 
 namespace rheodem::core {
 
+/// One interacting pair (in contact, or within the lubrication range) at a pair-record step: what the
+/// microstructure analysis needs that positions cannot give back. Forces act on particle i (−F on j).
+struct PairRecord {
+  std::int64_t id_i = 0, id_j = 0;  ///< id_i < id_j
+  Vec3 normal;                      ///< n_ij = (x_i − x_j) / |x_i − x_j|, j at its nearest image
+  double gap = 0.0;                 ///< h = |x_i − x_j| − (a_i + a_j), in d_s (< 0: overlap)
+  Vec3 contact_force;               ///< F^C on i (normal + tangential, Eq. 2)
+  Vec3 lubrication_force;           ///< F^L on i (Eq. 1)
+  Vec3 relative_velocity;        ///< v_i − v_j of the centres (laboratory frame, Lees–Edwards image shift included)
+  Vec3 tangential_displacement;  ///< u^t after this step (zero out of contact)
+};
+
 /// Σ_pairs r_ij ⊗ F_ij by source, not yet divided by −V, and network sizes.
 struct PairTally {
   Tensor3 contact;
   Tensor3 fluid;
   std::int64_t contacts = 0;    ///< pairs with h < 0
   std::int64_t lubricated = 0;  ///< pairs with 0 ≤ h < h_out d_ij
+  /// When set (on pair-record steps), every interacting pair is appended here.
+  std::vector<PairRecord>* records = nullptr;
 };
 
 /// Watchdog values from the last force evaluation.

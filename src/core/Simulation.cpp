@@ -288,7 +288,14 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
     ScopedTimer timer(timers_.force);
     std::fill(store_.force.begin(), store_.force.end(), Vec3{});
     std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
-    if (tally) tally_ = PairTally{};
+    if (tally) {
+      tally_ = PairTally{};
+      if (record_pairs_) {
+        pair_records_.clear();
+        tally_.records = &pair_records_;
+        record_pairs_ = false;
+      }
+    }
     const KernelVariant variant = kernel_variant(params, tally);
     PairTally* tally_out = tally ? &tally_ : nullptr;
     if (overlap_halo) {

@@ -112,6 +112,10 @@ class Simulation {
 
   /// Posts this rank's requests for the next step; after it, agreed_requests() holds their OR over all ranks.
   void post_requests(const StepRequests& requests) { posted_ = requests; }
+  /// Asks the next step to record every interacting pair (it must be a sampling step: pair records come from the
+  /// stress tally); pair_records() then holds this rank's pairs of that step until the next request.
+  void record_pairs_next_step() { record_pairs_ = true; }
+  const std::vector<PairRecord>& pair_records() const { return pair_records_; }
   const StepRequests& agreed_requests() const { return agreed_; }
 
   std::int64_t step_count() const { return step_; }
@@ -189,6 +193,8 @@ class Simulation {
   std::int64_t last_good_step_ = 0;
   PhaseTimers timers_;
   StepRequests posted_, agreed_;
+  bool record_pairs_ = false;
+  std::vector<PairRecord> pair_records_;
 };
 
 }  // namespace rheodem::core

@@ -333,4 +333,59 @@ void AppendableDataset::append(const void* data, hsize_t row_begin, hsize_t rows
   ++records_;
 }
 
+GrowingRows::GrowingRows(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> row)
+    : row_(std::move(row)), name_(name) {
+  std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED};
+  dims.insert(dims.end(), row_.begin(), row_.end());
+  max_dims.insert(max_dims.end(), row_.begin(), row_.end());
+  const hsize_t row_bytes =
+      H5Tget_size(type) * std::accumulate(row_.begin(), row_.end(), hsize_t{1}, std::multiplies<>());
+  std::vector<hsize_t> chunk(dims);
+  chunk[0] = std::max<hsize_t>(1, (hsize_t{1} << 20) / row_bytes);
+  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
+                     "creating the space of " + name);
+  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
+  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
+  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
+  dataset_ = Handle(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+                    "creating dataset " + name);
+}
+
+GrowingRows GrowingRows::open(hid_t parent, const std::string& name, hsize_t keep) {
+  GrowingRows d;
+  d.name_ = name;
+  d.dataset_ = open_dataset(parent, name);
+  std::vector<hsize_t> dims = shape(parent, name);
+  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer rows than expected");
+  d.row_.assign(dims.begin() + 1, dims.end());
+  dims[0] = keep;
+  check(H5Dset_extent(d.dataset_, dims.data()), "shrinking " + name);
+  d.rows_ = keep;
+  return d;
+}
+
+void GrowingRows::append(const void* data, hsize_t offset, hsize_t rows, hsize_t total, hid_t memory_type) {
+  if (total == 0) return;  // every rank knows the total: all skip together
+  std::vector<hsize_t> dims{rows_ + total};
+  dims.insert(dims.end(), row_.begin(), row_.end());
+  check(H5Dset_extent(dataset_, dims.data()), "extending " + name_);
+  const Handle file_space(H5Dget_space(dataset_), H5Sclose, "getting the space of " + name_);
+  const hsize_t elements = rows * std::accumulate(row_.begin(), row_.end(), hsize_t{1}, std::multiplies<>());
+  const hsize_t memory_elements = std::max<hsize_t>(elements, 1);
+  const Handle memory(H5Screate_simple(1, &memory_elements, nullptr), H5Sclose, "creating a memory space");
+  if (elements == 0) {
+    check(H5Sselect_none(file_space), "selecting nothing");
+    check(H5Sselect_none(memory), "selecting nothing");
+  } else {
+    std::vector<hsize_t> start(dims.size(), 0), count(dims);
+    start[0] = rows_ + offset;
+    count[0] = rows;
+    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+          "selecting rows of " + name_);
+  }
+  const Handle dxpl = collective_transfer();
+  check(H5Dwrite(dataset_, memory_type, memory, file_space, dxpl, data), "writing " + name_);
+  rows_ += total;
+}
+
 }  // namespace rheodem::io::h5

@@ -116,4 +116,25 @@ class AppendableDataset {
   std::string name_;
 };
 
+/// A dataset of rows of shape `row` (e.g. {3}) growing along its first axis by any number of rows at a time,
+/// for records whose count changes from frame to frame (pairs). Chunked ~1 MiB.
+class GrowingRows {
+ public:
+  GrowingRows() = default;
+  GrowingRows(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> row);
+  /// Opens an existing one, keeping its first `keep` rows.
+  static GrowingRows open(hid_t parent, const std::string& name, hsize_t keep);
+
+  /// Collective: grows by `total` rows, of which this rank writes `rows` at `offset` (relative to the start of
+  /// this append) from `data`.
+  void append(const void* data, hsize_t offset, hsize_t rows, hsize_t total, hid_t memory_type);
+  hsize_t rows() const { return rows_; }
+
+ private:
+  Handle dataset_;
+  std::vector<hsize_t> row_;
+  hsize_t rows_ = 0;
+  std::string name_;
+};
+
 }  // namespace rheodem::io::h5

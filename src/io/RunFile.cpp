@@ -100,6 +100,31 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   strain_ = open_series(observables, "strain", resume_step);
   contacts_ = open_series(observables, "contacts", resume_step);
   lubricated_ = open_series(observables, "lubricated_pairs", resume_step);
+  if (h5::exists(file_, "pairs")) {
+    const h5::Handle group = h5::open_group(file_, "pairs");
+    const hsize_t frames = h5::shape(group, "step").at(0);
+    std::vector<std::int64_t> steps(frames), offsets(frames), counts(frames);
+    h5::read_rows(group, "step", 0, frames, steps.data(), H5T_NATIVE_INT64);
+    h5::read_rows(group, "offset", 0, frames, offsets.data(), H5T_NATIVE_INT64);
+    h5::read_rows(group, "count", 0, frames, counts.data(), H5T_NATIVE_INT64);
+    const auto keep = static_cast<hsize_t>(std::upper_bound(steps.begin(), steps.end(), resume_step) - steps.begin());
+    const auto rows = static_cast<hsize_t>(keep > 0 ? offsets[keep - 1] + counts[keep - 1] : 0);
+    pairs_.step = h5::AppendableDataset::open(group, "step", keep);
+    pairs_.time = h5::AppendableDataset::open(group, "time", keep);
+    pairs_.offset = h5::AppendableDataset::open(group, "offset", keep);
+    pairs_.count = h5::AppendableDataset::open(group, "count", keep);
+    pairs_.id = h5::GrowingRows::open(group, "id", rows);
+    pairs_.normal = h5::GrowingRows::open(group, "normal", rows);
+    pairs_.gap = h5::GrowingRows::open(group, "gap", rows);
+    pairs_.contact_force = h5::GrowingRows::open(group, "contact_force", rows);
+    pairs_.lubrication_force = h5::GrowingRows::open(group, "lubrication_force", rows);
+    pairs_.relative_velocity = h5::GrowingRows::open(group, "relative_velocity", rows);
+    pairs_.tangential_displacement = h5::GrowingRows::open(group, "tangential_displacement", rows);
+    has_pairs_ = true;
+    pair_frames_ = static_cast<std::int64_t>(keep);
+  } else if (info.pairs_every > 0) {
+    create_pairs(info.pairs_every);
+  }
   last_observable_step_ = -1;
   const hsize_t kept = stress_total_.step.records();
   if (kept > 0) {
@@ -199,7 +224,93 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   strain_ = make_series(observables, "strain", H5T_IEEE_F64LE, {});
   contacts_ = make_series(observables, "contacts", H5T_STD_I64LE, {});
   lubricated_ = make_series(observables, "lubricated_pairs", H5T_STD_I64LE, {});
+  if (info.pairs_every > 0) create_pairs(info.pairs_every);
   flush();
+}
+
+void RunFile::create_pairs(std::int64_t every) {
+  const h5::Handle group = h5::create_group(file_, "pairs");
+  h5::write_attribute(group, "every", every);
+  pairs_.step = h5::AppendableDataset(group, "step", H5T_STD_I64LE, {});
+  pairs_.time = h5::AppendableDataset(group, "time", H5T_IEEE_F64LE, {});
+  pairs_.offset = h5::AppendableDataset(group, "offset", H5T_STD_I64LE, {});
+  pairs_.count = h5::AppendableDataset(group, "count", H5T_STD_I64LE, {});
+  pairs_.id = h5::GrowingRows(group, "id", H5T_STD_I64LE, {2});
+  pairs_.normal = h5::GrowingRows(group, "normal", H5T_IEEE_F64LE, {3});
+  pairs_.gap = h5::GrowingRows(group, "gap", H5T_IEEE_F64LE, {});
+  pairs_.contact_force = h5::GrowingRows(group, "contact_force", H5T_IEEE_F64LE, {3});
+  pairs_.lubrication_force = h5::GrowingRows(group, "lubrication_force", H5T_IEEE_F64LE, {3});
+  pairs_.relative_velocity = h5::GrowingRows(group, "relative_velocity", H5T_IEEE_F64LE, {3});
+  pairs_.tangential_displacement = h5::GrowingRows(group, "tangential_displacement", H5T_IEEE_F64LE, {3});
+  has_pairs_ = true;
+}
+
+void RunFile::write_pairs(std::int64_t step, double time, std::span<const core::PairRecord> local) {
+  if (!has_pairs_) throw h5::Error(path_ + ": pair records were not enabled when the file was made");
+  // To the writer of id_i's particle row (contiguous id ranges), then sorted: the frame is in (id_i, id_j) order.
+  constexpr std::size_t kWidth = 18;
+  std::vector<int> send_counts(static_cast<std::size_t>(size_), 0), dest(local.size());
+  for (std::size_t k = 0; k < local.size(); ++k) {
+    const auto row = static_cast<std::size_t>(std::lower_bound(ids_.begin(), ids_.end(), local[k].id_i) - ids_.begin());
+    dest[k] = writer_of(std::min(row, ids_.size() - 1));
+    send_counts[static_cast<std::size_t>(dest[k])] += static_cast<int>(kWidth);
+  }
+  std::vector<int> send_offsets(static_cast<std::size_t>(size_), 0), recv_counts(static_cast<std::size_t>(size_)),
+      recv_offsets(static_cast<std::size_t>(size_), 0);
+  std::partial_sum(send_counts.begin(), send_counts.end() - 1, send_offsets.begin() + 1);
+  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
+  std::partial_sum(recv_counts.begin(), recv_counts.end() - 1, recv_offsets.begin() + 1);
+  pair_send_.resize(local.size() * kWidth);
+  std::vector<int> fill(send_offsets);
+  for (std::size_t k = 0; k < local.size(); ++k) {
+    const core::PairRecord& r = local[k];
+    double* p = &pair_send_[static_cast<std::size_t>(fill[static_cast<std::size_t>(dest[k])])];
+    fill[static_cast<std::size_t>(dest[k])] += static_cast<int>(kWidth);
+    *p++ = static_cast<double>(r.id_i), *p++ = static_cast<double>(r.id_j);
+    for (const core::Vec3* v :
+         {&r.normal, &r.contact_force, &r.lubrication_force, &r.relative_velocity, &r.tangential_displacement})
+      *p++ = v->x, *p++ = v->y, *p++ = v->z;
+    *p = r.gap;
+  }
+  pair_received_.resize(static_cast<std::size_t>(recv_offsets.back() + recv_counts.back()));
+  MPI_Alltoallv(pair_send_.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, pair_received_.data(),
+                recv_counts.data(), recv_offsets.data(), MPI_DOUBLE, comm_);
+  const std::size_t n = pair_received_.size() / kWidth;
+  std::vector<std::size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  auto key = [&](std::size_t k) {
+    return std::pair<double, double>{pair_received_[k * kWidth], pair_received_[k * kWidth + 1]};
+  };
+  std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return key(a) < key(b); });
+
+  std::int64_t mine = static_cast<std::int64_t>(n), before = 0, total = 0;
+  MPI_Exscan(&mine, &before, 1, MPI_INT64_T, MPI_SUM, comm_);
+  if (rank_ == 0) before = 0;
+  MPI_Allreduce(&mine, &total, 1, MPI_INT64_T, MPI_SUM, comm_);
+  std::vector<std::int64_t> ids(2 * n);
+  std::vector<double> gap(n), column(3 * n);
+  for (std::size_t q = 0; q < n; ++q) {
+    const double* p = &pair_received_[order[q] * kWidth];
+    ids[2 * q] = static_cast<std::int64_t>(p[0]), ids[2 * q + 1] = static_cast<std::int64_t>(p[1]);
+    gap[q] = p[17];
+  }
+  const auto offset = static_cast<hsize_t>(before), rows = static_cast<hsize_t>(n), all = static_cast<hsize_t>(total);
+  const std::int64_t first_row = static_cast<std::int64_t>(pairs_.id.rows());
+  pairs_.id.append(ids.data(), offset, rows, all, H5T_NATIVE_INT64);
+  pairs_.gap.append(gap.data(), offset, rows, all, H5T_NATIVE_DOUBLE);
+  h5::GrowingRows* vectors[5] = {&pairs_.normal, &pairs_.contact_force, &pairs_.lubrication_force,
+                                 &pairs_.relative_velocity, &pairs_.tangential_displacement};
+  for (std::size_t f = 0; f < 5; ++f) {
+    for (std::size_t q = 0; q < n; ++q)
+      for (std::size_t a = 0; a < 3; ++a) column[3 * q + a] = pair_received_[order[q] * kWidth + 2 + 3 * f + a];
+    vectors[f]->append(column.data(), offset, rows, all, H5T_NATIVE_DOUBLE);
+  }
+  const hsize_t one = rank_ == 0 ? 1 : 0;
+  pairs_.step.append(&step, 0, one, H5T_NATIVE_INT64);
+  pairs_.time.append(&time, 0, one, H5T_NATIVE_DOUBLE);
+  pairs_.offset.append(&first_row, 0, one, H5T_NATIVE_INT64);
+  pairs_.count.append(&total, 0, one, H5T_NATIVE_INT64);
+  ++pair_frames_;
 }
 
 int RunFile::writer_of(std::size_t row) const {

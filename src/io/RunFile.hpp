@@ -27,6 +27,7 @@ struct RunFileInfo {
   double dt = 0.0;
   std::int64_t trajectory_every = 0;
   std::int64_t observables_every = 0;
+  std::int64_t pairs_every = 0;  ///< 0: no pairs/ group
 };
 
 class RunFile {
@@ -46,10 +47,14 @@ class RunFile {
   /// Collective: appends the stress samples (identical on every rank) not yet written whose step is a multiple of
   /// the observables interval.
   void write_observables(std::span<const core::StressSample> samples);
+  /// Collective: one frame of pair records (each rank its own pairs), stored in (id_i, id_j) order whatever the
+  /// rank count.
+  void write_pairs(std::int64_t step, double time, std::span<const core::PairRecord> local);
   /// Collective: pushes everything written so far to the file.
   void flush();
 
   std::int64_t frames() const { return frames_; }
+  std::int64_t pair_frames() const { return pair_frames_; }
   const std::string& path() const { return path_; }
 
  private:
@@ -73,6 +78,16 @@ class RunFile {
   std::int64_t frames_ = 0;
   std::size_t samples_written_ = 0;
   std::int64_t last_observable_step_ = -1;  ///< records up to this step were in the file when it was reopened
+
+  struct PairSeries {  // pairs/: per frame step, time, first row and row count; then the rows of every frame
+    h5::AppendableDataset step, time, offset, count;
+    h5::GrowingRows id, normal, gap, contact_force, lubrication_force, relative_velocity, tangential_displacement;
+  };
+  void create_pairs(std::int64_t every);
+  bool has_pairs_ = false;
+  PairSeries pairs_;
+  std::int64_t pair_frames_ = 0;
+  std::vector<double> pair_send_, pair_received_;
 
   Series box_, position_, image_, velocity_, omega_, force_;
   Series stress_contact_, stress_fluid_, stress_kinetic_, stress_total_, strain_, contacts_, lubricated_;

@@ -333,6 +333,10 @@ void check_consistency(Scene& s) {
   if (s.observables_every && *s.observables_every % s.sample_every != 0)
     throw SceneError(s.source + ": output.observables_every (" + std::to_string(*s.observables_every) +
                      ") must be a multiple of run.sample_every (" + std::to_string(s.sample_every) + ")");
+  if (s.pairs_every % s.sample_every != 0)
+    throw SceneError(s.source + ": output.pairs_every (" + std::to_string(s.pairs_every) +
+                     ") must be a multiple of run.sample_every (" + std::to_string(s.sample_every) +
+                     "): pair records come from the stress tally of sampling steps");
   if (s.box_lengths && std::abs(s.box_strain * s.box_lengths->y) > 0.5 * s.box_lengths->x)
     throw SceneError(s.source + ": box.strain * Ly must not exceed Lx / 2");
 }

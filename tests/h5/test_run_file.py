@@ -38,7 +38,8 @@ deterministic = true
 [output]
 trajectory_every = %d
 observables_every = 50
-""" % (STEPS, EVERY)
+pairs_every = %d
+""" % (STEPS, EVERY, EVERY)
 
 
 def run(rheodem, scene, ranks, out):
@@ -60,8 +61,47 @@ def schema_rows(doc):
     return rows
 
 
-def check_schema(f, rows, n, frames, records, failures):
-    sizes = {"F": frames, "N": n, "S": records}
+def check_pairs(f, failures):
+    """Pair records: every interacting pair once, sorted, and their forces give back the stresses (Eq. 3)."""
+    steps = f["pairs/step"][()]
+    if list(steps) != list(range(EVERY, STEPS + 1, EVERY)):
+        failures.append(f"pair frame steps {list(steps)}, expected every {EVERY}")
+    ids_all = f["particles/all/id"][()]
+    radius = 0.5 * f["particles/all/diameter"][()]
+    obs_steps = list(f["observables/stress_total/step"][()])
+    offsets, counts = f["pairs/offset"][()], f["pairs/count"][()]
+    if f["pairs/id"].shape[0] != offsets[-1] + counts[-1] or np.any(offsets[1:] != offsets[:-1] + counts[:-1]):
+        failures.append("pairs: offsets and counts do not tile the rows")
+    for k, s in enumerate(steps):
+        rows = slice(offsets[k], offsets[k] + counts[k])
+        ij = f["pairs/id"][rows]
+        if not np.all(ij[:, 0] < ij[:, 1]):
+            failures.append(f"pairs at step {s}: not every id_i < id_j")
+        order = np.lexsort((ij[:, 1], ij[:, 0]))
+        if not np.array_equal(order, np.arange(len(ij))) or len(np.unique(ij, axis=0)) != len(ij):
+            failures.append(f"pairs at step {s}: not sorted by (id_i, id_j) or not unique")
+        gap, n = f["pairs/gap"][rows], f["pairs/normal"][rows]
+        r = n * (gap + radius[np.searchsorted(ids_all, ij[:, 0])] + radius[np.searchsorted(ids_all, ij[:, 1])])[:, None]
+        q = obs_steps.index(s)
+        if counts[k] != f["observables/contacts/value"][q] + f["observables/lubricated_pairs/value"][q]:
+            failures.append(f"pairs at step {s}: {counts[k]} records, the tally counted "
+                            f"{f['observables/contacts/value'][q]} + {f['observables/lubricated_pairs/value'][q]}")
+        if np.sum(gap < 0) != f["observables/contacts/value"][q]:
+            failures.append(f"pairs at step {s}: {np.sum(gap < 0)} with h < 0, the tally counted contacts "
+                            f"{f['observables/contacts/value'][q]}")
+        edges = f["particles/all/box/edges/value"][0]
+        volume = edges[0, 0] * edges[1, 1] * edges[2, 2]
+        for name, obs in (("contact_force", "stress_contact"), ("lubrication_force", "stress_fluid")):
+            sigma = -np.einsum("pa,pb->ab", r, f["pairs/" + name][rows]) / volume
+            want = f[f"observables/{obs}/value"][q]
+            if not np.allclose(sigma, want, rtol=1e-9, atol=1e-12 * np.abs(want).max()):
+                failures.append(f"pairs at step {s}: {obs} from the pair records {sigma[0, 1]} vs {want[0, 1]}")
+    if not np.any(f["pairs/tangential_displacement"][()]):
+        failures.append("pairs: no tangential history recorded in a frictional scene")
+
+
+def check_schema(f, rows, n, frames, records, failures, pair_frames=0, pair_rows=0):
+    sizes = {"F": frames, "N": n, "S": records, "Q": pair_frames, "M": pair_rows}
     types = {"float64": np.float64, "int64": np.int64, "int32": np.int32}
     for path, shape, kind in rows:
         if path not in f:
@@ -107,7 +147,7 @@ def main():
     n = ref["particles/all/id"].shape[0]
     records = ref["observables/stress_total/value"].shape[0]
     for r, f in files.items():
-        check_schema(f, rows, n, frames, records, failures)
+        check_schema(f, rows, n, frames, records, failures, f["pairs/step"].shape[0], f["pairs/id"].shape[0])
         if f["parameters"].attrs["ranks"] != r:
             failures.append(f"{r} ranks: parameters.ranks = {f['parameters'].attrs['ranks']}")
     if n != 400:
@@ -127,6 +167,9 @@ def main():
                 ("position", "image", "velocity", "angular_velocity", "force", "box/edges")]
     datasets += ["particles/all/id", "particles/all/diameter", "particles/all/species", "observables/contacts/value",
                  "observables/lubricated_pairs/value"]
+    datasets += ["pairs/" + p for p in ("step", "time", "offset", "count", "id", "normal", "gap", "contact_force",
+                                        "lubrication_force", "relative_velocity", "tangential_displacement")]
+    check_pairs(ref, failures)
     for r, f in files.items():
         for d in datasets:
             a, b = ref[d][()], f[d][()]
