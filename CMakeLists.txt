@@ -68,6 +68,7 @@ add_library(rheodem::analysis ALIAS rheodem_analysis)
 add_library(rheodem_io STATIC
   src/io/Scene.cpp
   src/io/ParticleCsv.cpp
+  src/io/LammpsData.cpp
   src/io/RunOutput.cpp
   src/io/Hdf5.cpp
   src/io/RunFile.cpp)

@@ -10,6 +10,7 @@ add_executable(rheodem_unit_tests
   test_neighbor_list.cpp
   test_engine.cpp
   test_scene.cpp
+  test_lammps_data.cpp
   test_block_average.cpp)
 target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 rheodem_warnings)
 target_compile_definitions(rheodem_unit_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
@@ -17,7 +18,7 @@ catch_discover_tests(rheodem_unit_tests TEST_PREFIX "unit: " PROPERTIES LABELS u
 
 # Physics tests: small sheared suspensions run through the real executable; each takes tens of seconds.
 set(RHEODEM_TEST_ENV OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1)
-add_executable(rheodem_physics_tests test_main.cpp test_physics.cpp test_cli.cpp)
+add_executable(rheodem_physics_tests test_main.cpp test_physics.cpp test_cli.cpp test_lammps_run.cpp)
 target_link_libraries(rheodem_physics_tests PRIVATE rheodem::io rheodem::analysis Catch2::Catch2 rheodem_warnings)
 target_compile_definitions(rheodem_physics_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   RHEODEM_EXECUTABLE="$<TARGET_FILE:rheodem>" RHEODEM_TEST_WORKDIR="${CMAKE_CURRENT_BINARY_DIR}/work"

@@ -67,7 +67,9 @@ TEST_CASE("wrong types and impossible values name the key and the allowed range"
 TEST_CASE("a missing initial file or scene file is a clear error", "[scene]") {
   CHECK_THROWS_WITH(parse(kBase, {"initial.file=/nonexistent/p.csv", "box.lengths=[5,5,5]"}),
                     Contains("/nonexistent/p.csv") && Contains("cannot be opened"));
-  CHECK_THROWS_WITH(parse(kBase, {"initial.file=x.csv"}), Contains("needs box.lengths"));
+  // A CSV needs box.lengths (test_lammps_data.cpp: a LAMMPS data file brings its own box); an unreadable file is
+  // reported first, since its format decides.
+  CHECK_THROWS_WITH(parse(kBase, {"initial.file=x.csv"}), Contains("'x.csv' cannot be opened"));
   CHECK_THROWS_WITH(io::load_scene("/nonexistent/scene.toml", {}), Contains("cannot be opened"));
 }
 

@@ -15,6 +15,7 @@
 #include "core/Packing.hpp"
 #include "core/Simulation.hpp"
 #include "core/TimeStep.hpp"
+#include "io/LammpsData.hpp"
 #include "io/ParticleCsv.hpp"
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
@@ -29,10 +30,20 @@ using Clock = std::chrono::steady_clock;
 struct InitialState {
   std::vector<core::ParticleState> particles;
   core::Vec3 lengths;
+  double strain = 0.0;  ///< initial box strain: box.strain, or the tilt of a LAMMPS data file
 };
 
 InitialState make_initial_state(const io::Scene& scene) {
   InitialState init;
+  init.strain = scene.box_strain;
+  if (!scene.initial_file.empty() && scene.initial_lammps) {
+    // Box and strain from the file; particles at rest unless it has a Velocities section (io/LammpsData.hpp).
+    io::LammpsData data = io::read_lammps_data(scene.initial_file);
+    init.lengths = data.lengths;
+    init.strain = data.strain;
+    init.particles = std::move(data.particles);
+    return init;
+  }
   if (!scene.initial_file.empty()) {
     init.lengths = *scene.box_lengths;
     init.particles = io::read_particle_csv(scene.initial_file, init.lengths);
@@ -105,12 +116,12 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   }
   const core::SimulationParams params = scene.simulation_params(d_min);
   const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
-  if (std::abs(scene.box_strain * init.lengths.y) > 0.5 * init.lengths.x) {
-    throw io::SceneError(scene.source + ": box.strain = " + std::to_string(scene.box_strain) +
+  if (std::abs(init.strain * init.lengths.y) > 0.5 * init.lengths.x) {
+    throw io::SceneError(scene.source + ": box.strain = " + std::to_string(init.strain) +
                          " gives a tilt beyond Lx/2 for this box; |box.strain| must be <= Lx / (2 Ly) = " +
                          std::to_string(0.5 * init.lengths.x / init.lengths.y));
   }
-  const core::Box box(init.lengths, params.shear_rate, scene.box_strain);
+  const core::Box box(init.lengths, params.shear_rate, init.strain);
   const double phi = solid_volume / box.volume();
   if (!(phi < 0.74)) {
     throw io::SceneError(scene.source + ": the particles fill phi = " + std::to_string(phi) +

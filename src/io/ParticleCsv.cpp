@@ -31,7 +31,25 @@ std::vector<std::string> split(const std::string& line) {
   return out;
 }
 
+/// The line as the header would be compared: fields trimmed and joined by commas.
+std::string normalized(const std::string& line) {
+  std::string joined;
+  for (const auto& f : split(trim(line))) joined += (joined.empty() ? "" : ",") + f;
+  return joined;
+}
+
 }  // namespace
+
+bool is_particle_csv(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    const std::string t = trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    return normalized(t) == kParticleCsvHeader;
+  }
+  return false;
+}
 
 std::vector<core::ParticleState> read_particle_csv(const std::string& path, const core::Vec3& box_lengths) {
   std::ifstream in(path);
@@ -48,9 +66,7 @@ std::vector<core::ParticleState> read_particle_csv(const std::string& path, cons
     if (t.empty() || t[0] == '#') continue;
     const auto fields = split(t);
     if (!header_seen) {
-      std::string joined;
-      for (const auto& f : fields) joined += (joined.empty() ? "" : ",") + f;
-      if (joined != kParticleCsvHeader)
+      if (normalized(t) != kParticleCsvHeader)
         throw fail(std::string("expected the header '") + kParticleCsvHeader + "', found '" + t + "'");
       header_seen = true;
       continue;

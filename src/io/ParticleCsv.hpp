@@ -13,6 +13,11 @@ namespace rheodem::io {
 
 inline constexpr const char* kParticleCsvHeader = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz";
 
+/// True when `path` is a particle CSV: its first line that is neither blank nor a '#' comment is the header
+/// kParticleCsvHeader (blanks around the commas ignored). This is how `initial.file` tells a CSV from a LAMMPS data
+/// file, whose first line is a free title and which has no such header. False for a file that cannot be opened.
+bool is_particle_csv(const std::string& path);
+
 /// Reads particles for a box spanning [0, L) on each axis. Throws SceneError naming the file and line for a missing
 /// or malformed file, a duplicate or negative id, a non-positive diameter, or a position outside the box.
 std::vector<core::ParticleState> read_particle_csv(const std::string& path, const core::Vec3& box_lengths);

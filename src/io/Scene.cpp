@@ -10,6 +10,7 @@
 #include <toml.hpp>
 
 #include "core/TimeStep.hpp"
+#include "io/ParticleCsv.hpp"
 
 namespace rheodem::io {
 
@@ -77,7 +78,9 @@ const std::vector<KeySpec>& key_table() {
          s.phi = v.f;
        }},
       {"initial.file", Kind::String, "\"\"",
-       "CSV of explicit particles (id,diameter,x,y,z,vx,vy,vz,wx,wy,wz); needs box.lengths",
+       "explicit particles: a CSV (first line after '#' comments the header id,diameter,x,y,z,vx,vy,vz,wx,wy,wz; "
+       "needs box.lengths) or, for any other file, a LAMMPS data file of atom_style sphere (box.lengths and "
+       "box.strain come from its box and must not be given)",
        [](Scene& s, const Value& v) { s.initial_file = v.s; }},
       {"box.lengths", Kind::Float3, "cube", "box edges [Lx, Ly, Lz] in d_s (random packings keep their ratios)",
        [](Scene& s, const Value& v) {
@@ -289,7 +292,8 @@ toml::value parse_override_value(const std::string& text) {
   }
 }
 
-void check_consistency(Scene& s) {
+/// `strain_given`: box.strain was set in the scene or an override (even to its default).
+void check_consistency(Scene& s, bool strain_given) {
   if (s.h_inner >= s.h_outer)
     throw SceneError(s.source + ": fluid.h_inner (" + std::to_string(s.h_inner) +
                      ") must be smaller than fluid.h_outer (" + std::to_string(s.h_outer) + ")");
@@ -308,9 +312,18 @@ void check_consistency(Scene& s) {
   if (s.steps && s.discard_steps >= *s.steps)
     throw SceneError(s.source + ": run.discard_steps must be smaller than run.steps");
   if (!s.initial_file.empty()) {
-    if (!s.box_lengths) throw SceneError(s.source + ": initial.file needs box.lengths (the box the particles fill)");
     std::ifstream probe(s.initial_file);
     if (!probe) throw SceneError(s.source + ": initial.file '" + s.initial_file + "' cannot be opened");
+    // Not a particle CSV (no CSV header): read as a LAMMPS data file, whose box is the one the particles fill.
+    s.initial_lammps = !is_particle_csv(s.initial_file);
+    if (s.initial_lammps) {
+      const std::string why = " must not be given with a LAMMPS data file as initial.file ('" + s.initial_file +
+                              "'): the box and its strain come from the file";
+      if (s.box_lengths) throw SceneError(s.source + ": box.lengths" + why);
+      if (strain_given) throw SceneError(s.source + ": box.strain" + why);
+    } else if (!s.box_lengths) {
+      throw SceneError(s.source + ": initial.file needs box.lengths (the box the particles fill)");
+    }
   }
   if (s.observables_every && *s.observables_every % s.sample_every != 0)
     throw SceneError(s.source + ": output.observables_every (" + std::to_string(*s.observables_every) +
@@ -387,7 +400,7 @@ Scene parse_scene(const std::string& text, const std::string& source, const std:
     }
   }
   for (const auto& o : overrides) scene.text += "\n# --set " + o;
-  check_consistency(scene);
+  check_consistency(scene, given.count("box.strain") > 0);
   return scene;
 }
 
@@ -429,7 +442,10 @@ std::string resolved_scene_toml(const Scene& s, double dt) {
   out << "[box]\n";
   if (s.box_lengths)
     out << "lengths = [" << s.box_lengths->x << ", " << s.box_lengths->y << ", " << s.box_lengths->z << "]\n";
-  out << "strain = " << s.box_strain << "\n";
+  if (s.initial_lammps)
+    out << "# lengths and strain: from the LAMMPS data file initial.file\n";
+  else
+    out << "strain = " << s.box_strain << "\n";
   out << "[contact]\nmu_p = " << s.mu_p << "\nkt_over_kn = " << s.kt_over_kn << "\n";
   out << "[fluid]\neta_hat = " << s.eta_hat << "\ntangential = " << boolean(s.tangential_lubrication)
       << "\nsurface_velocity = " << boolean(s.surface_velocity) << "\nh_inner = " << s.h_inner

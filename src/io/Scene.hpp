@@ -33,7 +33,8 @@ struct Scene {
   double size_ratio = 1.4;
   double phi = 0.5;
   // [initial]
-  std::string initial_file;  ///< CSV of explicit particles; empty for a random packing
+  std::string initial_file;     ///< particle CSV or LAMMPS data file of explicit particles; empty for a random packing
+  bool initial_lammps = false;  ///< initial_file is a LAMMPS data file (not a particle CSV): the box comes from it
   // [box]
   std::optional<core::Vec3> box_lengths;
   double box_strain = 0.0;
