@@ -17,6 +17,7 @@
 #include "core/Simulation.hpp"
 #include "core/TimeStep.hpp"
 #include "io/Checkpoint.hpp"
+#include "io/LammpsData.hpp"
 #include "io/ParticleCsv.hpp"
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
@@ -31,10 +32,20 @@ using Clock = std::chrono::steady_clock;
 struct InitialState {
   std::vector<core::ParticleState> particles;
   core::Vec3 lengths;
+  double strain = 0.0;  ///< initial box strain: box.strain, or the tilt of a LAMMPS data file
 };
 
 InitialState make_initial_state(const io::Scene& scene) {
   InitialState init;
+  init.strain = scene.box_strain;
+  if (!scene.initial_file.empty() && scene.initial_lammps) {
+    // Box and strain from the file; particles at rest unless it has a Velocities section (io/LammpsData.hpp).
+    io::LammpsData data = io::read_lammps_data(scene.initial_file);
+    init.lengths = data.lengths;
+    init.strain = data.strain;
+    init.particles = std::move(data.particles);
+    return init;
+  }
   if (!scene.initial_file.empty()) {
     init.lengths = *scene.box_lengths;
     init.particles = io::read_particle_csv(scene.initial_file, init.lengths);
@@ -187,6 +198,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   } else {
     const InitialState init = make_initial_state(scene);
     lengths = init.lengths;
+    box_strain = init.strain;
     n_total = init.particles.size();
     if (std::abs(box_strain * lengths.y) > 0.5 * lengths.x) {
       throw io::SceneError(scene.source + ": box.strain = " + std::to_string(box_strain) +
