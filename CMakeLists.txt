@@ -70,14 +70,15 @@ add_library(rheodem_io STATIC
   src/io/ParticleCsv.cpp
   src/io/RunOutput.cpp
   src/io/Hdf5.cpp
-  src/io/RunFile.cpp)
+  src/io/RunFile.cpp
+  src/io/Xdmf.cpp)
 # hdf5.h includes mpi.h, which the HDF5 target does not carry: always together with MPI::MPI_CXX.
 target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::analysis MPI::MPI_CXX HDF5::HDF5
                                  PRIVATE rheodem_warnings toml11::toml11)
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)
 
-add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp)
+add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
 

@@ -47,3 +47,10 @@ add_test(NAME "h5: run.h5 on 1, 2 and 3 ranks, identical frames, schema of docs/
                  ${PROJECT_SOURCE_DIR}/docs/output.md ${CMAKE_CURRENT_BINARY_DIR}/work/h5-run-file)
 set_tests_properties("h5: run.h5 on 1, 2 and 3 ranks, identical frames, schema of docs/output.md"
                      PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# run.xdmf and `rheodem export --lammps-dump` read back with xml.etree, h5py and (where installed) LAMMPS and ParaView.
+add_test(NAME "h5: run.xdmf and the LAMMPS dump export against run.h5, error cases"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_export.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/h5-export)
+set_tests_properties("h5: run.xdmf and the LAMMPS dump export against run.h5, error cases"
+                     PROPERTIES LABELS "h5;mpi" PROCESSORS 2 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)

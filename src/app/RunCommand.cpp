@@ -19,6 +19,7 @@
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
 #include "io/Scene.hpp"
+#include "io/Xdmf.hpp"
 
 namespace rheodem::app {
 
@@ -158,7 +159,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   auto path = [&](const char* name) { return (std::filesystem::path(out_dir) / name).string(); };
   if (root) {
     std::filesystem::create_directories(out_dir);
-    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv", "run.h5"})
+    for (const char* name :
+         {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv", "run.h5", "run.xdmf"})
       std::filesystem::remove(path(name));
   }
   // Every rank waits for the directory before the collective create of run.h5.
@@ -178,6 +180,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     run_file.write_frame(sim.step_count(), sim.time(), sim.box(), sim.store());
     run_file.write_observables(sim.samples());
     run_file.flush();
+    if (root) io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
     const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
     sim.timers().output += spent;
     frame_seconds += spent;

@@ -1,7 +1,9 @@
-// rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`, `rheodem keys`.
+// rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`, `rheodem keys`,
+// `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`.
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "app/ExportCommand.hpp"
 #include "app/RunCommand.hpp"
 #include "comm/MpiContext.hpp"
 #include "core/Simulation.hpp"
@@ -17,12 +19,21 @@ int main(int argc, char** argv) {
   run_cmd->add_option("--set", run.overrides, "override a scene key: section.key=value (repeatable)");
   run_cmd->add_option("--out", run.out_dir, "output directory (default runs/<scene name>)");
   cli.add_subcommand("keys", "list every scene key with its default and meaning");
+  rheodem::app::ExportOptions exported;
+  auto* export_cmd = cli.add_subcommand("export", "convert the trajectory of a run file (run.h5) for other programs");
+  export_cmd->add_option("run_file", exported.run_file, "run file written by rheodem run (DIR/run.h5)")->required();
+  export_cmd->add_option("--lammps-dump", exported.lammps_dump, "write a LAMMPS text dump (OVITO, LAMMPS read_dump)")
+      ->required();
+  export_cmd->add_option("--frames", exported.frames,
+                         "frames to export: k, a:b or a:b:c (Python slice of the frame indices; default: all)");
 
   int code = 0;
   try {
     cli.parse(argc, argv);
     if (cli.got_subcommand("keys")) {
       if (mpi.rank() == 0) std::cout << rheodem::io::describe_keys();
+    } else if (cli.got_subcommand("export")) {
+      code = rheodem::app::export_command(exported, mpi);
     } else {
       code = rheodem::app::run_command(run, mpi);
     }

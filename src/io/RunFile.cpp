@@ -234,6 +234,7 @@ void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, 
   omega_.value.append(column(9), row_begin_, n, H5T_NATIVE_DOUBLE);
   force_.value.append(column(12), row_begin_, n, H5T_NATIVE_DOUBLE);
   ++frames_;
+  frame_times_.push_back(time);
 }
 
 void RunFile::write_observables(std::span<const core::StressSample> samples) {

@@ -44,6 +44,10 @@ class RunFile {
   void flush();
 
   std::int64_t frames() const { return frames_; }
+  /// Time of each frame written so far (one entry per frame, in order).
+  const std::vector<double>& frame_times() const { return frame_times_; }
+  /// Number of particle rows (N).
+  std::size_t particles() const { return ids_.size(); }
   const std::string& path() const { return path_; }
 
  private:
@@ -61,6 +65,7 @@ class RunFile {
   std::size_t row_begin_ = 0, row_end_ = 0;
   std::int64_t observables_every_ = 1;
   std::int64_t frames_ = 0;
+  std::vector<double> frame_times_;
   std::size_t samples_written_ = 0;
 
   Series box_, position_, image_, velocity_, omega_, force_;
