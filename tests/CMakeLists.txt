@@ -56,3 +56,10 @@ add_test(NAME "h5: checkpoint and restart bit for bit, SIGTERM, SIGKILL, damaged
                  ${CMAKE_CURRENT_BINARY_DIR}/work/h5-checkpoint)
 set_tests_properties("h5: checkpoint and restart bit for bit, SIGTERM, SIGKILL, damaged checkpoints"
                      PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 900)
+
+# run.xdmf and `rheodem export --lammps-dump` read back with xml.etree, h5py and (where installed) LAMMPS and ParaView.
+add_test(NAME "h5: run.xdmf and the LAMMPS dump export against run.h5, error cases"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_export.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/h5-export)
+set_tests_properties("h5: run.xdmf and the LAMMPS dump export against run.h5, error cases"
+                     PROPERTIES LABELS "h5;mpi" PROCESSORS 2 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)

@@ -22,6 +22,7 @@
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
 #include "io/Scene.hpp"
+#include "io/Xdmf.hpp"
 
 namespace rheodem::app {
 
@@ -268,6 +269,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
       std::filesystem::remove(path(name));
     if (!resuming) {
       std::filesystem::remove(path("run.h5"));
+      std::filesystem::remove(path("run.xdmf"));
       std::filesystem::remove(path("checkpoint.h5"));
     }
     std::filesystem::remove(path("checkpoint.h5.tmp"));  // left by a run killed while writing one
@@ -300,6 +302,9 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   }
   if (!run_file_storage) run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info);
   io::RunFile& run_file = *run_file_storage;
+  // A continued run may have dropped frames written after its checkpoint: the XDMF lists what run.h5 holds now.
+  if (resuming && root && run_file.frames() > 0)
+    io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
   double frame_seconds = 0.0, checkpoint_seconds = 0.0;
   std::int64_t checkpoints = 0;
   auto write_frame = [&]() {
@@ -307,6 +312,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     run_file.write_frame(sim.step_count(), sim.time(), sim.box(), sim.store());
     run_file.write_observables(sim.samples());
     run_file.flush();
+    if (root) io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
     const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
     sim.timers().output += spent;
     frame_seconds += spent;

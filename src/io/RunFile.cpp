@@ -92,6 +92,8 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   omega_ = open_series(all, "angular_velocity", resume_step);
   force_ = open_series(all, "force", resume_step);
   frames_ = static_cast<std::int64_t>(position_.step.records());
+  frame_times_.resize(static_cast<std::size_t>(frames_));
+  h5::read_rows(all, "position/time", 0, position_.time.records(), frame_times_.data(), H5T_NATIVE_DOUBLE);
   const h5::Handle observables = h5::open_group(file_, "observables");
   stress_contact_ = open_series(observables, "stress_contact", resume_step);
   stress_fluid_ = open_series(observables, "stress_fluid", resume_step);
@@ -402,6 +404,7 @@ void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, 
   omega_.value.append(column(9), row_begin_, n, H5T_NATIVE_DOUBLE);
   force_.value.append(column(12), row_begin_, n, H5T_NATIVE_DOUBLE);
   ++frames_;
+  frame_times_.push_back(time);
 }
 
 void RunFile::write_observables(std::span<const core::StressSample> samples) {

@@ -55,6 +55,10 @@ class RunFile {
 
   std::int64_t frames() const { return frames_; }
   std::int64_t pair_frames() const { return pair_frames_; }
+  /// Time of each frame in the file (one entry per frame, in order; after a restart those kept from before too).
+  const std::vector<double>& frame_times() const { return frame_times_; }
+  /// Number of particle rows (N).
+  std::size_t particles() const { return ids_.size(); }
   const std::string& path() const { return path_; }
 
  private:
@@ -76,6 +80,7 @@ class RunFile {
   std::size_t row_begin_ = 0, row_end_ = 0;
   std::int64_t observables_every_ = 1;
   std::int64_t frames_ = 0;
+  std::vector<double> frame_times_;
   std::size_t samples_written_ = 0;
   std::int64_t last_observable_step_ = -1;  ///< records up to this step were in the file when it was reopened
 
