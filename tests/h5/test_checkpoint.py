@@ -249,6 +249,20 @@ def check_errors(rheodem, scene, work, failures):
     expect_error("overwritten superblock", header, ["header.h5", "not an HDF5 file"])
     expect_error("forbidden --set", good, ["fluid.eta_hat", "cannot change"], ["--set", "fluid.eta_hat=1"])
 
+    # A damaged run.h5 beside a good checkpoint: kept aside, and the continued run starts a new one.
+    broken = os.path.join(work, "broken-run-file")
+    shutil.copytree(base, broken)
+    run_file = os.path.join(broken, "run.h5")
+    with open(run_file, "r+b") as g:
+        g.truncate(os.path.getsize(run_file) // 3)
+    r = run(rheodem, 1, ["--restart", os.path.join(broken, "checkpoint.h5"), "--set", "run.steps=400"])
+    if "warning" not in r.stderr or not os.path.exists(run_file + ".unreadable"):
+        failures.append(f"damaged run.h5: not moved aside with a warning ({r.stderr.strip()!r})")
+    with h5py.File(run_file, "r") as f:
+        steps = list(f["particles/all/position/step"][()])
+        if steps != [400]:
+            failures.append(f"damaged run.h5: the new run.h5 has frames at {steps}, expected [400]")
+
 
 def main():
     rheodem, work = sys.argv[1], sys.argv[2]
@@ -265,7 +279,7 @@ def main():
         print("FAILED:\n  " + "\n  ".join(failures))
         sys.exit(1)
     print("checkpoint/restart: same ranks (1, 2, 3 + metis), 1 -> 3 ranks deterministic, SIGTERM, SIGKILL x3, "
-          "6 damaged files: all as expected")
+          "6 damaged checkpoints, a damaged run.h5: all as expected")
 
 
 if __name__ == "__main__":
