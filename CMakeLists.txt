@@ -61,8 +61,10 @@ add_library(rheodem::comm ALIAS rheodem_comm)
 
 add_library(rheodem_analysis STATIC
   src/analysis/BlockAverage.cpp
-  src/analysis/Rheology.cpp)
-target_link_libraries(rheodem_analysis PUBLIC rheodem::core PRIVATE rheodem_warnings)
+  src/analysis/Rheology.cpp
+  src/analysis/Microstructure.cpp
+  src/analysis/Regime.cpp)
+target_link_libraries(rheodem_analysis PUBLIC rheodem::core PRIVATE rheodem_warnings Eigen3::Eigen)
 add_library(rheodem::analysis ALIAS rheodem_analysis)
 
 add_library(rheodem_io STATIC
@@ -80,9 +82,11 @@ target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::comm rheodem::ana
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)
 
-add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp)
+add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
+# The analyze command runs scripts/plot_analysis.py from the source tree.
+target_compile_definitions(rheodem PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 if(RHEODEM_ENABLE_TESTS)
   enable_testing()

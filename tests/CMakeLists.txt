@@ -11,8 +11,9 @@ add_executable(rheodem_unit_tests
   test_engine.cpp
   test_scene.cpp
   test_lammps_data.cpp
-  test_block_average.cpp)
-target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 rheodem_warnings)
+  test_block_average.cpp
+  test_microstructure.cpp)
+target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 Eigen3::Eigen rheodem_warnings)
 target_compile_definitions(rheodem_unit_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(rheodem_unit_tests TEST_PREFIX "unit: " PROPERTIES LABELS unit)
 
@@ -63,3 +64,11 @@ add_test(NAME "h5: run.xdmf and the LAMMPS dump export against run.h5, error cas
                  ${CMAKE_CURRENT_BINARY_DIR}/work/h5-export)
 set_tests_properties("h5: run.xdmf and the LAMMPS dump export against run.h5, error cases"
                      PROPERTIES LABELS "h5;mpi" PROCESSORS 2 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# scripts/plot_analysis.py (the figures of `rheodem analyze --out DIR`) on synthetic analysis CSVs: valid, non-blank
+# PNGs, missing parts skipped, a wrong header an error naming the file with no figure or temporary file left.
+add_test(NAME "analysis: plot_analysis.py draws the figures from the analysis CSVs"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/analysis/test_plot_analysis.py
+                 ${PROJECT_SOURCE_DIR}/scripts/plot_analysis.py ${CMAKE_CURRENT_BINARY_DIR}/work/plot-analysis)
+set_tests_properties("analysis: plot_analysis.py draws the figures from the analysis CSVs"
+                     PROPERTIES LABELS analysis TIMEOUT 300)

@@ -370,6 +370,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
       if (pair_step) {
         const auto t0 = Clock::now();
         run_file.write_pairs(step, sim.time(), sim.pair_records());
+        run_file.flush();
         const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
         sim.timers().output += spent;
         frame_seconds += spent;
@@ -468,6 +469,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   sim.timers().output += std::chrono::duration<double>(Clock::now() - output_start).count();
   report.timers = sim.timers();
   report.run_file_frames = run_file.frames();
+  report.run_file_pair_frames = run_file.pair_frames();
   report.run_file_seconds = frame_seconds;
   report.checkpoints = checkpoints;
   report.checkpoint_seconds = checkpoint_seconds;

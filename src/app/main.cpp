@@ -1,9 +1,11 @@
 // rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`,
 // `rheodem run --restart DIR/checkpoint.h5 [--set ...]`, `rheodem keys`,
-// `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`.
+// `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`, `rheodem analyze RUN.h5 [--from-strain S] [--out
+// DIR]`.
 #include <CLI/CLI.hpp>
 #include <iostream>
 
+#include "app/AnalyzeCommand.hpp"
 #include "app/ExportCommand.hpp"
 #include "app/RunCommand.hpp"
 #include "comm/MpiContext.hpp"
@@ -29,12 +31,27 @@ int main(int argc, char** argv) {
       ->required();
   export_cmd->add_option("--frames", exported.frames,
                          "frames to export: k, a:b or a:b:c (Python slice of the frame indices; default: all)");
+  rheodem::app::AnalyzeOptions analyze;
+  double from_strain = 0.0;
+  auto* analyze_cmd = cli.add_subcommand(
+      "analyze", "microstructure of a run's steady state: fabric, radial distributions, velocity correlation, regime");
+  analyze_cmd->add_option("run_file", analyze.input, "run file written by rheodem run (DIR/run.h5)")->required();
+  auto* from_option = analyze_cmd->add_option(
+      "--from-strain", from_strain, "first strain of the steady state (default: the run's run.discard_strain)");
+  analyze_cmd->add_option("--out", analyze.out_dir, "output directory (default: the directory of the run file)");
+  analyze_cmd->add_option("--angular-bins", analyze.angular_bins, "bins of the radial distributions (72)");
+  analyze_cmd->add_option("--cell", analyze.cell, "cell of the velocity-correlation grid, in d (0.5)");
+  analyze_cmd->add_option("--bin", analyze.bin, "bin width of c(r), in d (0.5)");
+  analyze_cmd->add_flag("!--no-plots", analyze.plots, "do not run scripts/plot_analysis.py");
 
   int code = 0;
   try {
     cli.parse(argc, argv);
     if (cli.got_subcommand("keys")) {
       if (mpi.rank() == 0) std::cout << rheodem::io::describe_keys();
+    } else if (cli.got_subcommand("analyze")) {
+      if (from_option->count() > 0) analyze.from_strain = from_strain;
+      code = rheodem::app::analyze_command(analyze, mpi);
     } else if (cli.got_subcommand("export")) {
       code = rheodem::app::export_command(exported, mpi);
     } else {

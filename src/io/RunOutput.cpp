@@ -112,6 +112,7 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .end_object();
   json.begin_object("run_file")
       .value("frames", r.run_file_frames)
+      .value("pair_frames", r.run_file_pair_frames)
       .value("frame_seconds", r.run_file_seconds)
       .end_object();
   json.begin_object("checkpoint").value("written", r.checkpoints).value("seconds", r.checkpoint_seconds).end_object();

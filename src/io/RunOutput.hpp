@@ -33,8 +33,9 @@ struct RunReport {
   core::TimeStepLimits dt_limits;
   double wall_seconds = 0.0;
   core::PhaseTimers timers;
-  std::int64_t run_file_frames = 0;  ///< trajectory frames in run.h5
-  double run_file_seconds = 0.0;     ///< wall time spent writing them (part of timers.output)
+  std::int64_t run_file_frames = 0;       ///< trajectory frames in run.h5
+  std::int64_t run_file_pair_frames = 0;  ///< pair-record frames in run.h5
+  double run_file_seconds = 0.0;          ///< wall time spent writing frames and pair records (part of timers.output)
   std::int64_t rebuilds = 0;
   double neighbor_pairs_per_particle = 0.0;  ///< half-list entries per particle at the end
   int ranks = 1;
