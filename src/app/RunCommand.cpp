@@ -9,6 +9,7 @@
 #include <iostream>
 #include <numbers>
 #include <optional>
+#include <random>
 #include <sstream>
 
 #include "analysis/Rheology.hpp"
@@ -116,19 +117,25 @@ extern "C" void on_stop_signal(int signal_number) {
   g_stop_signal = signal_number;
 }
 
-/// SIGTERM (what SLURM and mpirun send before killing a job) and SIGINT finish the current step, write a
-/// checkpoint and end the run cleanly. The handler is reset after the first signal, so a second one kills at once.
+/// SIGTERM (what SLURM sends before killing a job), SIGINT and SIGUSR1 (what `mpirun` forwards to its ranks and
+/// `sbatch --signal=USR1@SECONDS` sends ahead of the time limit) finish the current step, write a checkpoint and end
+/// the run cleanly. The handler is reset after the first signal, so a second one kills at once.
 void install_stop_handlers() {
   struct sigaction action {};
   action.sa_handler = on_stop_signal;
   sigemptyset(&action.sa_mask);
-  action.sa_flags = SA_RESETHAND;
+  // SA_RESTART: system calls the signal interrupts (writes to a pipe, MPI-IO) resume instead of failing.
+  action.sa_flags = SA_RESETHAND | SA_RESTART;
   sigaction(SIGTERM, &action, nullptr);
   sigaction(SIGINT, &action, nullptr);
+  sigaction(SIGUSR1, &action, nullptr);
 }
 
 const char* signal_name(int signal_number) {
-  return signal_number == SIGTERM ? "SIGTERM" : signal_number == SIGINT ? "SIGINT" : "a signal";
+  return signal_number == SIGTERM   ? "SIGTERM"
+         : signal_number == SIGINT  ? "SIGINT"
+         : signal_number == SIGUSR1 ? "SIGUSR1"
+                                    : "a signal";
 }
 
 /// Scene keys a continued run may change: how long it runs, what it writes, how it is spread over ranks. The rest
@@ -189,8 +196,10 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   double box_strain = scene.box_strain;
   std::size_t n_total = 0;
   if (resuming) {
-    restored = io::read_checkpoint(mpi.comm(), options.restart,
-                                   [&](const core::Vec3& x, const core::Box& b) { return exchange.owns(x, b); });
+    // Another decomposition than the one that wrote it: the particles are dealt out afresh, as on another rank count.
+    restored = io::read_checkpoint(
+        mpi.comm(), options.restart, [&](const core::Vec3& x, const core::Box& b) { return exchange.owns(x, b); },
+        resume.decomposition == scene.decomposition);
     if (restored->same_layout) exchange.restore_decomposition_state(restored->decomposition);
     lengths = restored->local.rebuild_box.lengths;
     for (std::size_t i = 0; i < restored->local.id.size(); ++i)
@@ -285,15 +294,35 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   file_info.trajectory_every = trajectory_every;
   file_info.observables_every = scene.observables_interval();
   file_info.pairs_every = scene.pairs_every;
+  // The run's identity, shared by its run.h5 and its checkpoints: a restart continues only its own run file.
+  std::string run_id = resume.run_id;
+  if (!resuming) {
+    char id[17] = {};
+    if (root) {
+      std::random_device device;
+      const std::uint64_t word = (static_cast<std::uint64_t>(device()) << 32) ^ device() ^
+                                 static_cast<std::uint64_t>(Clock::now().time_since_epoch().count());
+      std::snprintf(id, sizeof id, "%016llx", static_cast<unsigned long long>(word));
+    }
+    MPI_Bcast(id, 17, MPI_CHAR, 0, mpi.comm());
+    run_id = id;
+  }
+  file_info.run_id = run_id;
   std::optional<io::RunFile> run_file_storage;
   if (resuming && std::filesystem::exists(path("run.h5"))) {
-    try {
+    // Rank 0 looks first (alone, read-only), so that every rank takes the same branch below.
+    std::string problem = root ? io::RunFile::reopen_problem(path("run.h5"), run_id, n_total) : std::string();
+    int length = static_cast<int>(problem.size());
+    MPI_Bcast(&length, 1, MPI_INT, 0, mpi.comm());
+    problem.resize(static_cast<std::size_t>(length));
+    MPI_Bcast(problem.data(), length, MPI_CHAR, 0, mpi.comm());
+    if (problem.empty()) {
       run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info, first_step);
-    } catch (const io::h5::Error& e) {
+    } else {
       // Keep what may still be read from it and start a new one from here.
       const std::string aside = path("run.h5") + ".unreadable";
       if (root) {
-        std::cerr << "rheodem: warning: " << e.what() << "; moved to " << aside << ", a new run.h5 starts at step "
+        std::cerr << "rheodem: warning: " << problem << "; moved to " << aside << ", a new run.h5 starts at step "
                   << first_step << std::endl;
         std::filesystem::rename(path("run.h5"), aside);
       }
@@ -303,8 +332,12 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   if (!run_file_storage) run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info);
   io::RunFile& run_file = *run_file_storage;
   // A continued run may have dropped frames written after its checkpoint: the XDMF lists what run.h5 holds now.
-  if (resuming && root && run_file.frames() > 0)
-    io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
+  if (resuming && root) {
+    if (run_file.frames() > 0)
+      io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
+    else
+      std::filesystem::remove(path("run.xdmf"));
+  }
   double frame_seconds = 0.0, checkpoint_seconds = 0.0;
   std::int64_t checkpoints = 0;
   auto write_frame = [&]() {
@@ -322,6 +355,8 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   checkpoint_meta.scene_resolved = file_info.scene_resolved;
   checkpoint_meta.scene_file = scene.source;
   checkpoint_meta.dt = params.dt;
+  checkpoint_meta.decomposition = scene.decomposition;
+  checkpoint_meta.run_id = run_id;
   auto last_checkpoint = Clock::now();
   auto write_checkpoint = [&]() {
     const auto t0 = Clock::now();

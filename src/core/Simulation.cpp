@@ -74,12 +74,20 @@ Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoin
     store_.force[i] = state.force[i];
     store_.torque[i] = state.torque[i];
   }
-  force_stats_.max_overlap_fraction = state.max_overlap;
+  // The last evaluation's largest overlap belongs to the rank owning its pair's row particle (the one that would
+  // have found it), so that exactly one rank names the pair if the check fails.
+  bool worst_here = false;
   for (std::size_t i = 0; i < store_.size(); ++i) {
-    if (store_.id[i] == state.worst_i_id && i < n) force_stats_.worst_i = static_cast<std::uint32_t>(i);
+    if (store_.id[i] == state.worst_i_id && i < n) {
+      force_stats_.worst_i = static_cast<std::uint32_t>(i);
+      worst_here = true;
+    }
     if (store_.id[i] == state.worst_j_id) force_stats_.worst_j = static_cast<std::uint32_t>(i);
   }
+  force_stats_.max_overlap_fraction = worst_here ? state.max_overlap : 0.0;
   samples_ = state.samples;
+  // The check the next step would make, made now: the restored state is only "good" once it passed.
+  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction));
   snapshot_good_state();
 }
 
@@ -467,6 +475,7 @@ void Simulation::step() {
     }
   }
   if (sampling) sample();
+  record_pairs_ = false;  // a request for a step that did not sample (no tally) lapses with it
   if (rebuilding) {
     // A consistent state (x, v, ω at the same time); it becomes the last good one once the next step has checked
     // the overlaps of its forces.

@@ -31,7 +31,7 @@ core::BoxState box_from_record(const std::vector<double>& r) {
   b.tilt = r[3];
   b.shear_rate = r[4];
   b.total_strain = r[5];
-  b.flip_count = static_cast<long>(r[6]);
+  b.flip_count = std::isfinite(r[6]) && std::abs(r[6]) < 1e15 ? static_cast<long>(r[6]) : -1;
   return b;
 }
 
@@ -76,7 +76,7 @@ h5::Handle open_checkpoint(MPI_Comm comm, const std::string& path) {
       error = unusable(path, "format version " + std::to_string(version) + ", this rheodem reads version " +
                                  std::to_string(kCheckpointVersion));
     }
-  } catch (const h5::Error& e) {
+  } catch (const std::exception& e) {  // h5::Error, or a bad allocation from damaged sizes
     error = unusable(path, e.what());
   }
   agree(comm, error);
@@ -92,7 +92,10 @@ CheckpointMeta read_meta(hid_t file) {
   meta.step = h5::read_int_attribute(file, "step");
   meta.particles = h5::read_int_attribute(file, "particles");
   meta.ranks = h5::read_int_attribute(file, "ranks");
-  if (meta.particles < 1 || meta.ranks < 1 || meta.step < 0 || !(meta.dt > 0.0))
+  meta.decomposition = h5::read_string_attribute(file, "decomposition");
+  meta.run_id = h5::read_string_attribute(file, "run_id");
+  if (meta.particles < 1 || meta.particles > (std::int64_t{1} << 40) || meta.ranks < 1 || meta.ranks > (1 << 24) ||
+      meta.step < 0 || !(meta.dt > 0.0))
     throw h5::Error("implausible step, particle count, rank count or dt");
   return meta;
 }
@@ -116,6 +119,8 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
     h5::write_attribute(file, "step", local.step);
     h5::write_attribute(file, "rebuilds", local.rebuilds);
     h5::write_attribute(file, "ranks", static_cast<std::int64_t>(size));
+    h5::write_attribute(file, "decomposition", meta.decomposition);
+    h5::write_attribute(file, "run_id", meta.run_id);
     h5::write_attribute(file, "random_numbers",
                         std::string("none drawn after the initial packing (particles.seed): nothing to restore"));
     h5::write_string_dataset(file, "scene", meta.scene_text, root);
@@ -123,9 +128,10 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
 
     const h5::Handle box = h5::create_group(file, "box");
     const std::vector<double> now = box_record(local.box), rebuild = box_record(local.rebuild_box);
-    h5::write_rows(box, "now", H5T_IEEE_F64LE, {now.size()}, 0, root ? now.size() : 0, now.data(), H5T_NATIVE_DOUBLE);
+    h5::write_rows(box, "now", H5T_IEEE_F64LE, {now.size()}, 0, root ? now.size() : 0, now.data(), H5T_NATIVE_DOUBLE,
+                   true);
     h5::write_rows(box, "rebuild", H5T_IEEE_F64LE, {rebuild.size()}, 0, root ? rebuild.size() : 0, rebuild.data(),
-                   H5T_NATIVE_DOUBLE);
+                   H5T_NATIVE_DOUBLE, true);
 
     // Particle and history rows: rank r's block after those of ranks < r.
     auto layout = [&](std::int64_t mine, std::vector<std::int64_t>& counts) {
@@ -143,7 +149,7 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
     h5::write_attribute(file, "particles", static_cast<std::int64_t>(total));
     const h5::Handle particles = h5::create_group(file, "particles");
     h5::write_rows(particles, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
-                   H5T_NATIVE_INT64);
+                   H5T_NATIVE_INT64, true);
     h5::write_rows(particles, "id", H5T_STD_I64LE, {total}, offset, n, local.id.data(), H5T_NATIVE_INT64, true);
     h5::write_rows(particles, "diameter", H5T_IEEE_F64LE, {total}, offset, n, local.diameter.data(), H5T_NATIVE_DOUBLE,
                    true);
@@ -164,7 +170,7 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
     const auto [h_offset, h_total] = layout(static_cast<std::int64_t>(m), counts);
     const h5::Handle history = h5::create_group(file, "contact_history");
     h5::write_rows(history, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
-                   H5T_NATIVE_INT64);
+                   H5T_NATIVE_INT64, true);
     std::vector<std::int64_t> pairs(2 * m);
     std::vector<double> values(3 * m);
     for (std::size_t k = 0; k < m; ++k) {
@@ -181,7 +187,7 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
     const double overlap[3] = {local.max_overlap, static_cast<double>(local.worst_i_id),
                                static_cast<double>(local.worst_j_id)};
     h5::write_rows(file, "max_overlap", H5T_IEEE_F64LE, {static_cast<hsize_t>(size), 3}, static_cast<hsize_t>(rank), 1,
-                   overlap, H5T_NATIVE_DOUBLE);
+                   overlap, H5T_NATIVE_DOUBLE, true);
 
     const hsize_t s = local.samples.size();
     std::vector<std::int64_t> sample_step(s);
@@ -208,7 +214,7 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
     h5::write_attribute(dec, "repartitions", static_cast<std::int64_t>(decomposition.repartitions));
     const hsize_t cells = decomposition.rank_of_cell.size();
     h5::write_rows(dec, "rank_of_cell", H5T_STD_I32LE, {cells}, 0, root ? cells : 0, decomposition.rank_of_cell.data(),
-                   H5T_NATIVE_INT);
+                   H5T_NATIVE_INT, true);
   }  // closed (collectively) before it is renamed
   MPI_Barrier(comm);
   if (root) {
@@ -229,7 +235,7 @@ CheckpointMeta read_checkpoint_meta(MPI_Comm comm, const std::string& path) {
   CheckpointMeta meta;
   try {
     meta = read_meta(file);
-  } catch (const h5::Error& e) {
+  } catch (const std::exception& e) {  // h5::Error, or a bad allocation from damaged sizes
     error = unusable(path, e.what());
   }
   agree(comm, error);
@@ -237,7 +243,7 @@ CheckpointMeta read_checkpoint_meta(MPI_Comm comm, const std::string& path) {
 }
 
 RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
-                              const std::function<bool(const core::Vec3&, const core::Box&)>& owns) {
+                              const std::function<bool(const core::Vec3&, const core::Box&)>& owns, bool keep_layout) {
   int rank = 0, size = 1;
   MPI_Comm_rank(comm, &rank);
   MPI_Comm_size(comm, &size);
@@ -248,6 +254,15 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
   try {
     const CheckpointMeta meta = read_meta(file);
     expected = meta.particles;
+    auto require_shape = [](hid_t group, const std::string& name, const std::vector<hsize_t>& want) {
+      if (h5::shape(group, name) != want) throw h5::Error(name + " does not have the shape this version writes");
+    };
+    const auto ranks_written = static_cast<hsize_t>(meta.ranks);
+    require_shape(file, "max_overlap", {ranks_written, 3});
+    require_shape(file, "particles/rank_counts", {ranks_written});
+    require_shape(file, "contact_history/rank_counts", {ranks_written});
+    require_shape(file, "box/now", {7});
+    require_shape(file, "box/rebuild", {7});
     core::SimulationCheckpoint& c = out.local;
     c.step = meta.step;
     c.rebuilds = h5::read_int_attribute(file, "rebuilds");
@@ -258,24 +273,32 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
       c.box = box_from_record(record);
       h5::read_rows(box, "rebuild", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
       c.rebuild_box = box_from_record(record);
+      for (const core::BoxState* b : {&c.box, &c.rebuild_box}) {
+        const bool sane = b->lengths.x > 0 && b->lengths.y > 0 && b->lengths.z > 0 && std::isfinite(b->lengths.x) &&
+                          std::isfinite(b->lengths.y) && std::isfinite(b->lengths.z) &&
+                          std::abs(b->tilt) <= 0.5 * b->lengths.x * (1.0 + 1e-9) + b->lengths.y &&
+                          std::isfinite(b->shear_rate) && std::isfinite(b->total_strain) && b->flip_count >= 0;
+        if (!sane) throw h5::Error("the box it holds is not a valid sheared box");
+      }
     }
-    out.same_layout = meta.ranks == size;
+    out.same_layout = meta.ranks == size && keep_layout;
 
     const h5::Handle particles = h5::open_group(file, "particles");
     const auto n_total = static_cast<hsize_t>(meta.particles);
     std::vector<std::int64_t> counts(static_cast<std::size_t>(meta.ranks));
     h5::read_rows(particles, "rank_counts", 0, counts.size(), counts.data(), H5T_NATIVE_INT64);
     std::int64_t sum = 0;
-    for (const auto k : counts) sum += k;
+    for (const auto k : counts) {
+      if (k < 0 || k > meta.particles) throw h5::Error("particles/rank_counts holds " + std::to_string(k));
+      sum += k;
+    }
     if (sum != meta.particles)
       throw h5::Error("the rank blocks hold " + std::to_string(sum) + " particles, not " +
                       std::to_string(meta.particles));
-    for (const char* name : {"id", "diameter", "position", "position_at_rebuild", "velocity", "angular_velocity",
-                             "force", "torque", "image"}) {
-      const auto dims = h5::shape(particles, name);
-      if (dims.empty() || dims[0] != n_total)
-        throw h5::Error("particles/" + std::string(name) + " does not hold " + std::to_string(n_total) + " rows");
-    }
+    for (const char* name : {"id", "diameter"}) require_shape(particles, name, {n_total});
+    for (const char* name :
+         {"position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque", "image"})
+      require_shape(particles, name, {n_total, 3});
     hsize_t begin = 0, rows = n_total;
     if (out.same_layout) {
       begin = 0;
@@ -323,9 +346,12 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
     std::vector<std::int64_t> h_counts(static_cast<std::size_t>(meta.ranks));
     h5::read_rows(history, "rank_counts", 0, h_counts.size(), h_counts.data(), H5T_NATIVE_INT64);
     hsize_t h_begin = 0, h_rows = 0;
-    for (const auto k : h_counts) h_rows += static_cast<hsize_t>(k);
-    if (h5::shape(history, "pair")[0] != h_rows || h5::shape(history, "tangential_displacement")[0] != h_rows)
-      throw h5::Error("contact_history does not hold the rows its rank_counts say");
+    for (const auto k : h_counts) {
+      if (k < 0 || k > 64 * meta.particles) throw h5::Error("contact_history/rank_counts holds " + std::to_string(k));
+      h_rows += static_cast<hsize_t>(k);
+    }
+    require_shape(history, "pair", {h_rows, 2});
+    require_shape(history, "tangential_displacement", {h_rows, 3});
     if (out.same_layout) {
       for (int r = 0; r < rank; ++r) h_begin += static_cast<hsize_t>(h_counts[static_cast<std::size_t>(r)]);
       h_rows = static_cast<hsize_t>(h_counts[static_cast<std::size_t>(rank)]);
@@ -345,18 +371,20 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
 
     std::vector<double> overlap(3 * static_cast<std::size_t>(meta.ranks));
     h5::read_rows(file, "max_overlap", 0, static_cast<hsize_t>(meta.ranks), overlap.data(), H5T_NATIVE_DOUBLE);
+    // On another layout every rank gets the largest; the one owning its pair keeps it (core::Simulation).
     std::size_t worst = out.same_layout ? static_cast<std::size_t>(rank) : 0;
     if (!out.same_layout)
       for (std::size_t r = 0; r < static_cast<std::size_t>(meta.ranks); ++r)
         if (overlap[3 * r] > overlap[3 * worst]) worst = r;
-    if (out.same_layout || rank == 0) {
-      c.max_overlap = overlap[3 * worst];
-      c.worst_i_id = static_cast<std::int64_t>(overlap[3 * worst + 1]);
-      c.worst_j_id = static_cast<std::int64_t>(overlap[3 * worst + 2]);
-    }
+    c.max_overlap = overlap[3 * worst];
+    c.worst_i_id = static_cast<std::int64_t>(overlap[3 * worst + 1]);
+    c.worst_j_id = static_cast<std::int64_t>(overlap[3 * worst + 2]);
 
     const h5::Handle samples = h5::open_group(file, "stress_samples");
-    const hsize_t s = h5::shape(samples, "step")[0];
+    const auto sample_shape = h5::shape(samples, "step");
+    if (sample_shape.size() != 1) throw h5::Error("stress_samples/step is not a list");
+    const hsize_t s = sample_shape[0];
+    require_shape(samples, "value", {s, kSampleWidth});
     std::vector<std::int64_t> sample_step(s);
     std::vector<double> sample_values(kSampleWidth * s);
     h5::read_rows(samples, "step", 0, s, sample_step.data(), H5T_NATIVE_INT64);
@@ -379,12 +407,16 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
     out.decomposition.repartitions = static_cast<int>(h5::read_int_attribute(dec, "repartitions"));
     {
       const h5::Handle a(H5Aopen(dec, "cells", H5P_DEFAULT), H5Aclose, "opening attribute cells");
+      const h5::Handle space(H5Aget_space(a), H5Sclose, "reading the shape of attribute cells");
+      if (H5Sget_simple_extent_npoints(space) != 3) throw h5::Error("decomposition/cells is not 3 numbers");
       h5::check(H5Aread(a, H5T_NATIVE_INT, out.decomposition.cells.data()), "reading attribute cells");
     }
-    const hsize_t cells = h5::shape(dec, "rank_of_cell")[0];
+    const auto cell_shape = h5::shape(dec, "rank_of_cell");
+    if (cell_shape.size() != 1) throw h5::Error("decomposition/rank_of_cell is not a list");
+    const hsize_t cells = cell_shape[0];
     out.decomposition.rank_of_cell.resize(cells);
     h5::read_rows(dec, "rank_of_cell", 0, cells, out.decomposition.rank_of_cell.data(), H5T_NATIVE_INT);
-  } catch (const h5::Error& e) {
+  } catch (const std::exception& e) {  // h5::Error, or a bad allocation from damaged sizes
     error = unusable(path, e.what());
   }
   agree(comm, error);

@@ -39,7 +39,9 @@ struct CheckpointMeta {
   double dt = 0.0;
   std::int64_t step = 0;
   std::int64_t particles = 0;
-  std::int64_t ranks = 1;  ///< ranks that wrote it
+  std::int64_t ranks = 1;                   ///< ranks that wrote it
+  std::string decomposition = "cartesian";  ///< parallel.decomposition of the run that wrote it
+  std::string run_id;  ///< the run's identity, shared with its run.h5 (which a restart checks it continues)
 };
 
 /// Collective: writes `path` atomically (through path + ".tmp" and a rename).
@@ -59,7 +61,9 @@ struct RestoredState {
 /// Collective: this rank's share of the state. On another rank count, the particles for which
 /// `owns(position at the last rebuild, box at the last rebuild)` holds, with the history entries whose smaller id
 /// they carry. Throws CheckpointError, on every rank together.
+/// `keep_layout` false treats it as written on another rank count (for a run that changes its decomposition).
 RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
-                              const std::function<bool(const core::Vec3&, const core::Box&)>& owns);
+                              const std::function<bool(const core::Vec3&, const core::Box&)>& owns,
+                              bool keep_layout = true);
 
 }  // namespace rheodem::io

@@ -55,13 +55,34 @@ void RunFile::set_rows(const core::ParticleStore& store) {
   row_end_ = n * static_cast<std::size_t>(rank_ + 1) / static_cast<std::size_t>(size_);
 }
 
+std::string RunFile::reopen_problem(const std::string& path, const std::string& run_id, std::size_t particles) {
+  try {
+    const h5::Handle file = h5::open_file(path, MPI_COMM_SELF, false);
+    for (const char* needed :
+         {"parameters", "particles/all/id", "particles/all/position/step", "observables/stress_total"})
+      if (!h5::exists(file, needed)) return path + " is not a rheodem run file (no " + needed + ")";
+    const h5::Handle parameters = h5::open_group(file, "parameters");
+    const std::string id =
+        H5Aexists(parameters, "run_id") > 0 ? h5::read_string_attribute(parameters, "run_id") : std::string();
+    if (id != run_id) return path + " belongs to another run (run_id " + id + ", the checkpoint's is " + run_id + ")";
+    if (h5::shape(file, "particles/all/id") != std::vector<hsize_t>{particles})
+      return path + " holds another number of particles than the checkpoint";
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
 RunFile::Series RunFile::open_series(hid_t parent, const std::string& name, std::int64_t resume_step) {
   const h5::Handle group = h5::open_group(parent, name);
   const hsize_t records = h5::shape(group, "step").at(0);
   std::vector<std::int64_t> steps(records);
   h5::read_rows(group, "step", 0, records, steps.data(), H5T_NATIVE_INT64);
-  // Steps ascend: keep those up to the checkpoint.
-  const auto keep = static_cast<hsize_t>(std::upper_bound(steps.begin(), steps.end(), resume_step) - steps.begin());
+  // Steps ascend: keep those up to the checkpoint, and no more than every part of the series holds (a run killed
+  // between extending its step and its value leaves them one record apart).
+  const hsize_t complete = std::min({records, h5::shape(group, "time").at(0), h5::shape(group, "value").at(0)});
+  const auto keep = std::min(
+      complete, static_cast<hsize_t>(std::upper_bound(steps.begin(), steps.end(), resume_step) - steps.begin()));
   Series s;
   s.step = h5::AppendableDataset::open(group, "step", keep);
   s.time = h5::AppendableDataset::open(group, "time", keep);
@@ -104,12 +125,19 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   lubricated_ = open_series(observables, "lubricated_pairs", resume_step);
   if (h5::exists(file_, "pairs")) {
     const h5::Handle group = h5::open_group(file_, "pairs");
-    const hsize_t frames = h5::shape(group, "step").at(0);
+    hsize_t frames = h5::shape(group, "step").at(0);
+    for (const char* part : {"time", "offset", "count"}) frames = std::min(frames, h5::shape(group, part).at(0));
     std::vector<std::int64_t> steps(frames), offsets(frames), counts(frames);
     h5::read_rows(group, "step", 0, frames, steps.data(), H5T_NATIVE_INT64);
     h5::read_rows(group, "offset", 0, frames, offsets.data(), H5T_NATIVE_INT64);
     h5::read_rows(group, "count", 0, frames, counts.data(), H5T_NATIVE_INT64);
-    const auto keep = static_cast<hsize_t>(std::upper_bound(steps.begin(), steps.end(), resume_step) - steps.begin());
+    auto keep = static_cast<hsize_t>(std::upper_bound(steps.begin(), steps.end(), resume_step) - steps.begin());
+    // A frame counts only when every row dataset holds all its rows.
+    hsize_t stored = h5::shape(group, "id").at(0);
+    for (const char* part :
+         {"normal", "gap", "contact_force", "lubrication_force", "relative_velocity", "tangential_displacement"})
+      stored = std::min(stored, h5::shape(group, part).at(0));
+    while (keep > 0 && static_cast<hsize_t>(offsets[keep - 1] + counts[keep - 1]) > stored) --keep;
     const auto rows = static_cast<hsize_t>(keep > 0 ? offsets[keep - 1] + counts[keep - 1] : 0);
     pairs_.step = h5::AppendableDataset::open(group, "step", keep);
     pairs_.time = h5::AppendableDataset::open(group, "time", keep);
@@ -163,6 +191,7 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
     h5::write_attribute(parameters, "scene_file", info.scene_file);
     h5::write_attribute(parameters, "rheodem_version", std::string(RHEODEM_VERSION));
     h5::write_attribute(parameters, "ranks", static_cast<std::int64_t>(size_));
+    h5::write_attribute(parameters, "run_id", info.run_id);
     h5::write_attribute(parameters, "dt", info.dt);
     h5::write_attribute(parameters, "trajectory_every", info.trajectory_every);
     h5::write_attribute(parameters, "observables_every", observables_every_);

@@ -28,6 +28,7 @@ struct RunFileInfo {
   std::int64_t trajectory_every = 0;
   std::int64_t observables_every = 0;
   std::int64_t pairs_every = 0;  ///< 0: no pairs/ group
+  std::string run_id;            ///< the run's identity (parameters/run_id), checked by a restart
 };
 
 class RunFile {
@@ -41,6 +42,9 @@ class RunFile {
   /// damaged or holds other particles.
   RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info,
           std::int64_t resume_step);
+  /// Why `path` cannot be continued by the run `run_id` of `particles` particles (another run's file, damaged,
+  /// not a run file), or "" when it can. Reads it alone, read-only.
+  static std::string reopen_problem(const std::string& path, const std::string& run_id, std::size_t particles);
 
   /// Collective: one trajectory frame (positions, images, velocities, angular velocities, forces, box).
   void write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store);

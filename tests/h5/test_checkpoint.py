@@ -45,6 +45,7 @@ progress_seconds = 0
 [output]
 trajectory_every = 200
 checkpoint_every = 400
+pairs_every = 100
 """
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            OMPI_MCA_rmaps_base_oversubscribe="1")
@@ -113,7 +114,15 @@ def check_same_ranks(rheodem, scene, work, failures):
             if c.attrs["step"] != FIRST or c.attrs["ranks"] != ranks:
                 failures.append(f"{what}: checkpoint at step {c.attrs['step']} on {c.attrs['ranks']} ranks")
             flips_then = int(c["box/now"][6])
-        r = run(rheodem, ranks, ["--restart", os.path.join(part, "checkpoint.h5"), "--set", f"run.steps={STEPS}"])
+        # Continue past the end of the full run's middle, then go back to the earlier checkpoint: run.h5 (frames,
+        # stress records, pair records) is cut back to it and written again.
+        early = os.path.join(part, f"checkpoint-{FIRST}.h5")
+        shutil.copy(os.path.join(part, "checkpoint.h5"), early)
+        run(rheodem, ranks, ["--restart", os.path.join(part, "checkpoint.h5"), "--set", f"run.steps={FIRST + 700}"])
+        with h5py.File(os.path.join(part, "run.h5"), "r") as f:
+            if f["pairs/step"][-1] <= FIRST:
+                failures.append(f"{what}: the second leg wrote no pair records past the checkpoint")
+        r = run(rheodem, ranks, ["--restart", early, "--set", f"run.steps={STEPS}"])
         if f"continuing from" not in r.stdout:
             failures.append(f"{what}: no 'continuing from' line")
         with h5py.File(os.path.join(part, "checkpoint.h5"), "r") as c:
@@ -129,6 +138,35 @@ def check_other_ranks(rheodem, scene, work, failures):
     run(rheodem, 1, [scene, "--out", part, "--set", f"run.steps={FIRST}"] + det)
     run(rheodem, 3, ["--restart", os.path.join(part, "checkpoint.h5"), "--set", f"run.steps={STEPS}"])
     same_outputs(full, part, failures, "deterministic, 1 rank continued on 3", stress_bits=False)
+
+
+def check_sigusr1_mpiexec(rheodem, scene, work, failures):
+    """SIGUSR1 to mpiexec (which forwards it to every rank): a clean stop on 2 ranks, then the same bits."""
+    out = os.path.join(work, "sigusr1")
+    p = subprocess.Popen(command(rheodem, 2, [scene, "--out", out, "--set", "run.steps=100000000"]),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    deadline = time.time() + 120
+    while not os.path.exists(os.path.join(out, "run.h5")) and time.time() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.5)
+    p.send_signal(signal.SIGUSR1)
+    stdout, stderr = p.communicate(timeout=120)
+    import json
+    summary_path = os.path.join(out, "summary.json")
+    if not os.path.exists(summary_path):
+        failures.append(f"SIGUSR1 via mpiexec: no summary.json (exit {p.returncode})\n{stderr[-2000:]}")
+        return
+    summary = json.load(open(summary_path))
+    if summary.get("stopped_by") != "SIGUSR1" or summary.get("completed") is not False:
+        failures.append(f"SIGUSR1 via mpiexec: summary.json says {summary.get('stopped_by')}, "
+                        f"completed={summary.get('completed')}")
+    if p.returncode != 0:
+        failures.append(f"SIGUSR1 via mpiexec: exit {p.returncode}")
+    target = summary["steps"] + 300
+    ref = os.path.join(work, "sigusr1-ref")
+    run(rheodem, 2, [scene, "--out", ref, "--set", f"run.steps={target}"])
+    run(rheodem, 2, ["--restart", os.path.join(out, "checkpoint.h5"), "--set", f"run.steps={target}"])
+    same_outputs(ref, out, failures, f"SIGUSR1 via mpiexec at step {summary['steps']}, continued on 2 ranks")
 
 
 def check_sigterm(rheodem, scene, work, failures):
@@ -162,13 +200,13 @@ def check_sigterm(rheodem, scene, work, failures):
 def readable(run_file, checkpoint, failures, what):
     """Both files open; every time series is consistent and its last frame written; returns the checkpoint step."""
     with h5py.File(run_file, "r") as f:
-        for group in ("particles/all/position", "particles/all/velocity", "observables/stress_total"):
-            n = [f[f"{group}/{part}"].shape[0] for part in ("step", "time", "value")]
-            if len(set(n)) != 1:
-                failures.append(f"{what}: {group} step/time/value lengths {n}")
+        # A kill between extending a series' step and its value may leave them a record apart; every record that
+        # all of them hold must be a written one.
+        n = min(f[f"particles/all/position/{part}"].shape[0] for part in ("step", "time", "value"))
         x = f["particles/all/position/value"]
-        if x.shape[0] and (not np.all(np.isfinite(x[-1])) or not np.any(x[-1])):
-            failures.append(f"{what}: the last frame of run.h5 is not a written frame")
+        if n and (not np.all(np.isfinite(x[n - 1])) or not np.any(x[n - 1])):
+            failures.append(f"{what}: the last complete frame of run.h5 is not a written frame")
+        f["observables/stress_total/value"][()]
     if not os.path.exists(checkpoint):
         return None
     with h5py.File(checkpoint, "r") as c:
@@ -249,6 +287,12 @@ def check_errors(rheodem, scene, work, failures):
     expect_error("overwritten superblock", header, ["header.h5", "not an HDF5 file"])
     expect_error("forbidden --set", good, ["fluid.eta_hat", "cannot change"], ["--set", "fluid.eta_hat=1"])
 
+    # Another run's run.h5 in the --out directory (same particle count): not continued, kept aside.
+    other = os.path.join(work, "other-run")
+    run(rheodem, 1, [scene, "--out", other, "--set", "run.steps=200", "--set", "particles.seed=9"])
+    r = run(rheodem, 1, ["--restart", good, "--out", other, "--set", "run.steps=400"])
+    if "belongs to another run" not in r.stderr or not os.path.exists(os.path.join(other, "run.h5.unreadable")):
+        failures.append(f"another run's run.h5: not refused and kept aside ({r.stderr.strip()!r})")
     # A damaged run.h5 beside a good checkpoint: kept aside, and the continued run starts a new one.
     broken = os.path.join(work, "broken-run-file")
     shutil.copytree(base, broken)
@@ -272,14 +316,14 @@ def main():
     open(scene, "w").write(SCENE % STEPS)
     failures = []
     rng = random.Random(7)
-    for check in (check_same_ranks, check_other_ranks, check_sigterm, check_errors):
+    for check in (check_same_ranks, check_other_ranks, check_sigterm, check_sigusr1_mpiexec, check_errors):
         check(rheodem, scene, work, failures)
     check_sigkill(rheodem, scene, work, failures, rng)
     if failures:
         print("FAILED:\n  " + "\n  ".join(failures))
         sys.exit(1)
     print("checkpoint/restart: same ranks (1, 2, 3 + metis), 1 -> 3 ranks deterministic, SIGTERM, SIGKILL x3, "
-          "6 damaged checkpoints, a damaged run.h5: all as expected")
+          "SIGUSR1 via mpiexec, 6 damaged checkpoints, another run's and a damaged run.h5: all as expected")
 
 
 if __name__ == "__main__":
