@@ -147,6 +147,20 @@ bool restart_may_change(const std::string& key) {
   return false;
 }
 
+/// The resolved scene (io::resolved_scene_toml: one `key = value` line per key, sections in brackets) without
+/// `key` of `[section]`.
+std::string drop_resolved_key(const std::string& text, const std::string& section, const std::string& key) {
+  std::istringstream in(text);
+  std::ostringstream out;
+  std::string line, current;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line.front() == '[') current = line.substr(1, line.find(']') - 1);
+    if (current == section && line.rfind(key + " = ", 0) == 0) continue;
+    out << line << '\n';
+  }
+  return out.str();
+}
+
 }  // namespace
 
 int run_command(const RunOptions& options, comm::MpiContext& mpi) {
@@ -168,7 +182,16 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
                              "the same run; start a new run from final_state.csv as initial.file instead");
       overrides.push_back(o);
     }
-    scene = io::parse_scene(resume.scene_resolved, options.restart + " (scene_resolved)", overrides);
+    // An override that replaces a resolved key of another name takes that key out: run.steps for run.strain (and
+    // back), output.trajectory_strain for the trajectory_every it was resolved into.
+    std::string resolved = resume.scene_resolved;
+    for (const auto& o : options.overrides) {
+      const std::string key = o.substr(0, o.find('='));
+      if (key == "run.steps") resolved = drop_resolved_key(resolved, "run", "strain");
+      if (key == "run.strain") resolved = drop_resolved_key(resolved, "run", "steps");
+      if (key == "output.trajectory_strain") resolved = drop_resolved_key(resolved, "output", "trajectory_every");
+    }
+    scene = io::parse_scene(resolved, options.restart + " (scene_resolved)", overrides);
     scene.text = resume.scene_text;
     for (const auto& o : options.overrides) scene.text += "\n# --restart --set " + o;
     scene.source = resume.scene_file;
