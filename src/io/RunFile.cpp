@@ -223,25 +223,9 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
                                     ids_.begin() + static_cast<std::ptrdiff_t>(row_end_));
   for (std::size_t k = 0; k < rows; ++k)
     species[k] = static_cast<std::int32_t>(std::lower_bound(sizes.begin(), sizes.end(), fixed[k]) - sizes.begin());
+  // Plain [N] datasets (H5MD time-independent data), each rank its rows.
   auto write_fixed = [&](const char* name, hid_t file_type, hid_t memory_type, const void* data) {
-    // Plain [N] datasets (H5MD time-independent data), each rank its rows.
-    const hsize_t dims = n;
-    const h5::Handle space(H5Screate_simple(1, &dims, nullptr), H5Sclose, "creating the space of " + std::string(name));
-    const h5::Handle set(H5Dcreate2(all, name, file_type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Dclose,
-                         "creating dataset " + std::string(name));
-    const h5::Handle file_space(H5Dget_space(set), H5Sclose, "getting a dataset space");
-    const hsize_t start = row_begin_, count = rows;
-    const hsize_t memory_rows = std::max<hsize_t>(rows, 1);
-    const h5::Handle memory(H5Screate_simple(1, &memory_rows, nullptr), H5Sclose, "creating a memory space");
-    if (rows == 0) {
-      h5::check(H5Sselect_none(file_space), "selecting nothing");
-      h5::check(H5Sselect_none(memory), "selecting nothing");
-    } else {
-      h5::check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, &start, nullptr, &count, nullptr),
-                "selecting rows of " + std::string(name));
-    }
-    const h5::Handle dxpl = h5::collective_transfer();
-    h5::check(H5Dwrite(set, memory_type, memory, file_space, dxpl, data), "writing " + std::string(name));
+    h5::write_rows(all, name, file_type, {n}, row_begin_, rows, data, memory_type);
   };
   write_fixed("id", H5T_STD_I64LE, H5T_NATIVE_INT64, id_rows.data());
   write_fixed("diameter", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, fixed.data());

@@ -33,6 +33,7 @@ import os
 import shutil
 import subprocess
 import sys
+import time
 
 import h5py
 import numpy as np
@@ -65,6 +66,11 @@ pairs_every = 250
 """ % FROM_STRAIN
 
 failures = []
+START = time.monotonic()
+
+
+def log(msg):
+    print(f"[{time.monotonic() - START:6.1f} s] {msg}", flush=True)
 
 
 def fail(msg):
@@ -391,6 +397,7 @@ def check_errors(rheodem, cases, work, keep):
                 what = f"{name} on {ranks} rank(s), --out {'a fresh directory' if out == fresh else keep}"
                 if r.returncode != 2:
                     fail(f"{what}: exit status {r.returncode}, expected 2\n{r.stdout}{r.stderr}")
+                    continue
                 errors = [line for line in r.stderr.splitlines() if line.startswith("rheodem: error:")]
                 if len(errors) != 1:
                     fail(f"{what}: {len(errors)} 'rheodem: error:' lines, expected one:\n{r.stderr}")
@@ -423,10 +430,12 @@ def main():
     with open(scene, "w") as fh:
         fh.write(SCENE)
     run_file = run(rheodem, scene, os.path.join(work, "run"))
+    log(f"ran {run_file}")
     data = RunData(run_file)
 
     # 1. 1, 2, 3 ranks
     ref = check_ranks(rheodem, run_file, work)
+    log(f"analyzed on {RANKS} ranks")
     counts = None
     if ref is not None:
         # 2. consistency with run.h5
@@ -441,6 +450,7 @@ def main():
         if counts and not (later_counts[0] < counts[0] and later_counts[1] < counts[1]):
             fail(f"--from-strain {LATER_STRAIN}: {later_counts} pair and velocity frames, not fewer than {counts}")
 
+    log("checked against run.h5")
     # 4. error cases: the runs and files they need
     no_pairs = run(rheodem, scene, os.path.join(work, "no-pairs"), ["output.pairs_every=0", "run.strain=0.3"])
     sparse = run(rheodem, scene, os.path.join(work, "sparse"), ["output.trajectory_every=6000"])
@@ -486,7 +496,9 @@ def main():
     r = analyze(rheodem, run_file, keep, 1)
     if r.returncode != 0:
         fail(f"analyze into {keep} exited {r.returncode}:\n{r.stderr}")
+    log("made the error cases")
     check_errors(rheodem, cases, work, keep)
+    log("checked the error cases")
 
     if failures:
         print(f"FAILED ({len(failures)}):\n  " + "\n  ".join(f.splitlines()[0] for f in failures))

@@ -53,8 +53,14 @@ def run(rheodem, scene, ranks, out):
 
 
 def schema_rows(doc):
+    """The rows of the table in the section "## Schema" (the run file's; later sections describe other files)."""
     rows = []
+    section = None
     for line in open(doc, encoding="utf-8"):
+        if line.startswith("## "):
+            section = line[3:].strip()
+        if section != "Schema":
+            continue
         m = re.match(r"\|\s*`(/[^`]*)`\s*\|\s*([^|]+?)\s*\|\s*([^|]+?)\s*\|", line)
         if m:
             rows.append(m.groups())
