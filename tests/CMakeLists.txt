@@ -72,3 +72,11 @@ add_test(NAME "analysis: plot_analysis.py draws the figures from the analysis CS
                  ${PROJECT_SOURCE_DIR}/scripts/plot_analysis.py ${CMAKE_CURRENT_BINARY_DIR}/work/plot-analysis)
 set_tests_properties("analysis: plot_analysis.py draws the figures from the analysis CSVs"
                      PROPERTIES LABELS analysis TIMEOUT 300)
+
+# `rheodem analyze` on a real sheared run: identical results on 1, 2 and 3 ranks, fabric, frames and stress
+# fractions checked against run.h5 with h5py, error cases (exit 2, nothing written, earlier results kept).
+add_test(NAME "analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with run.h5, error cases"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/analysis/test_analyze.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/analyze)
+set_tests_properties("analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with run.h5, error cases"
+                     PROPERTIES LABELS "analysis;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)

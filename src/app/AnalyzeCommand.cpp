@@ -81,6 +81,7 @@ struct RunInfo {
   std::vector<double> diameters;
   Vec3 lengths;
   double phi = 0.0;
+  double dt = 0.0;
   // trajectory frames
   std::vector<std::int64_t> frame_step;
   std::vector<double> frame_time, frame_tilt;
@@ -99,6 +100,7 @@ RunInfo read_run_info(hid_t file, const std::string& path) {
   RunInfo info;
   info.scene = io::parse_scene(h5::read_string_dataset(file, "parameters/scene_resolved"),
                                path + " (parameters/scene_resolved)", {"initial.file=\"\""});
+  info.dt = h5::read_double_attribute(h5::open_group(file, "parameters"), "dt");
   info.ids = read_ints(file, "particles/all/id");
   info.diameters = read_doubles(file, "particles/all/diameter", 0, info.ids.size());
   if (info.ids.empty() || !std::is_sorted(info.ids.begin(), info.ids.end()))
@@ -238,13 +240,19 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
                          static_cast<double>(velocity_frames.size() - 1);
   const auto per_window = static_cast<std::size_t>(std::floor(window_time / spacing + 1e-9));
   if (per_window < 1) {
-    const double dt = h5::read_double_attribute(h5::open_group(file, "parameters"), "dt");
+    const double dt = info.dt;
     throw io::SceneError(options.input + ": trajectory frames are " + std::to_string(spacing) +
                          " t0 apart, more than the averaging window T = 2 d / (gammadot Ly) = " +
                          std::to_string(window_time) + " t0: write frames at least every " +
                          std::to_string(static_cast<long long>(window_time / dt)) + " steps (output.trajectory_every)");
   }
   const std::size_t windows = velocity_frames.size() / per_window;
+  if (windows == 0)
+    throw io::SceneError(
+        options.input + ": the " + std::to_string(velocity_frames.size()) +
+        " trajectory frames at strain >= " + std::to_string(from_strain) +
+        " span less than one averaging window T = 2 d / (gammadot Ly) = " + std::to_string(window_time) + " t0 (" +
+        std::to_string(per_window) + " frames): run longer or lower --from-strain");
 
   // Pair frames: round robin over ranks; per frame 20 fabric values and the radial sums.
   const std::size_t bins = static_cast<std::size_t>(options.angular_bins);

@@ -23,8 +23,8 @@ pair records every 250 steps), then checks
      --from-strain beyond the end, steady frames spanning less than one window, frames further apart than the
      window (names output.trajectory_every), an unsheared run, a missing file, a text file, an HDF5 file without
      the layout, run.h5 truncated to half its size;
-  5. the same failures with --out a directory holding an earlier analysis: its files stay byte-identical and no
-     other file appears.
+  5. the same failures (on 2 ranks) with --out a directory holding an earlier analysis: its files stay
+     byte-identical and no other file appears.
 Exit status 1 with a list of failures otherwise.
 """
 import json
@@ -392,7 +392,8 @@ def check_errors(rheodem, cases, work, keep):
         for ranks in (1, 2):
             fresh = os.path.join(work, f"error-{n}-{ranks}")
             shutil.rmtree(fresh, ignore_errors=True)
-            for out in (fresh, keep):
+            # the earlier analysis: on 2 ranks only (each failing mpiexec takes about 2 s to wind down)
+            for out in (fresh, keep) if ranks == 2 else (fresh,):
                 r = analyze(rheodem, run_file, out, ranks, extra)
                 what = f"{name} on {ranks} rank(s), --out {'a fresh directory' if out == fresh else keep}"
                 if r.returncode != 2:
@@ -412,7 +413,7 @@ def check_errors(rheodem, cases, work, keep):
             if left:
                 fail(f"{name} on {ranks} rank(s): files left in the fresh --out directory: {sorted(left)}")
             after = snapshot(keep)
-            if after != before:
+            if ranks == 2 and after != before:
                 changed = sorted(k for k in set(before) | set(after) if before.get(k) != after.get(k))
                 fail(f"{name} on {ranks} rank(s): the earlier analysis in {keep} changed: {changed}")
                 for k, v in before.items():  # restore, so that the next case is checked on its own
