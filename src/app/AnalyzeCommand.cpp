@@ -15,6 +15,7 @@
 #include "analysis/Microstructure.hpp"
 #include "analysis/Regime.hpp"
 #include "analysis/Rheology.hpp"
+#include "comm/MpiContext.hpp"
 #include "io/AtomicFile.hpp"
 #include "io/Hdf5.hpp"
 #include "io/Json.hpp"
@@ -34,20 +35,10 @@ using core::Vec3;
 namespace h5 = io::h5;
 using Clock = std::chrono::steady_clock;
 
-/// Every rank learns whether any rank failed; all throw the first failing rank's message together.
+/// Every rank throws the first failing rank's message together (comm::first_error).
 void agree(MPI_Comm comm, const std::string& error) {
-  int rank = 0, size = 1;
-  MPI_Comm_rank(comm, &rank);
-  MPI_Comm_size(comm, &size);
-  int first = error.empty() ? size : rank;
-  MPI_Allreduce(MPI_IN_PLACE, &first, 1, MPI_INT, MPI_MIN, comm);
-  if (first == size) return;
-  int length = static_cast<int>(error.size());
-  MPI_Bcast(&length, 1, MPI_INT, first, comm);
-  std::string message = error;
-  message.resize(static_cast<std::size_t>(length));
-  MPI_Bcast(message.data(), length, MPI_CHAR, first, comm);
-  throw io::SceneError(message);
+  const std::string message = comm::first_error(comm, error);
+  if (!message.empty()) throw io::SceneError(message);
 }
 
 std::vector<double> read_doubles(hid_t file, const std::string& name, hsize_t begin, hsize_t rows) {

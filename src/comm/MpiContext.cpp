@@ -19,4 +19,19 @@ MpiContext::~MpiContext() {
   if (!finalised) MPI_Finalize();
 }
 
+std::string first_error(MPI_Comm comm, const std::string& local_error) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  int first = local_error.empty() ? size : rank;
+  MPI_Allreduce(MPI_IN_PLACE, &first, 1, MPI_INT, MPI_MIN, comm);
+  if (first == size) return {};
+  int length = static_cast<int>(local_error.size());
+  MPI_Bcast(&length, 1, MPI_INT, first, comm);
+  std::string message = local_error;
+  message.resize(static_cast<std::size_t>(length));
+  MPI_Bcast(message.data(), length, MPI_CHAR, first, comm);
+  return message;
+}
+
 }  // namespace rheodem::comm

@@ -3,6 +3,7 @@
 
 #include <mpi.h>
 
+#include <string>
 #include <string_view>
 
 namespace rheodem::comm {
@@ -23,5 +24,10 @@ class MpiContext {
   int rank_ = 0;
   int size_ = 1;
 };
+
+/// Collective: the message of the lowest rank whose `local_error` is not empty, on every rank ("" when no rank
+/// failed). An error that some ranks see is then raised by all of them together, none left waiting in a
+/// collective call.
+std::string first_error(MPI_Comm comm, const std::string& local_error);
 
 }  // namespace rheodem::comm

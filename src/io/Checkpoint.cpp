@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <unordered_set>
 
+#include "comm/MpiContext.hpp"
 #include "io/Hdf5.hpp"
 
 namespace rheodem::io {
@@ -41,21 +42,10 @@ std::vector<double> flatten(const std::vector<core::Vec3>& v) {
   return out;
 }
 
-/// Every rank learns whether any rank failed; all throw the first failing rank's message together, so that no
-/// rank is left waiting in a collective call.
+/// Every rank throws the first failing rank's message together (comm::first_error).
 void agree(MPI_Comm comm, const std::string& error) {
-  int rank = 0, size = 1;
-  MPI_Comm_rank(comm, &rank);
-  MPI_Comm_size(comm, &size);
-  int first = error.empty() ? size : rank;
-  MPI_Allreduce(MPI_IN_PLACE, &first, 1, MPI_INT, MPI_MIN, comm);
-  if (first == size) return;
-  int length = static_cast<int>(error.size());
-  MPI_Bcast(&length, 1, MPI_INT, first, comm);
-  std::string message = error;
-  message.resize(static_cast<std::size_t>(length));
-  MPI_Bcast(message.data(), length, MPI_CHAR, first, comm);
-  throw CheckpointError(message);
+  const std::string message = comm::first_error(comm, error);
+  if (!message.empty()) throw CheckpointError(message);
 }
 
 std::string unusable(const std::string& path, const std::string& why) {
