@@ -383,9 +383,9 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   auto last_checkpoint = Clock::now();
   auto write_checkpoint = [&]() {
     const auto t0 = Clock::now();
-    // run.h5 first, so that it holds every record up to the checkpoint's step when the checkpoint exists.
+    // run.h5 first (on disk), so that it holds every record up to the checkpoint's step when the checkpoint exists.
     run_file.write_observables(sim.samples());
-    run_file.flush();
+    run_file.sync();
     io::write_checkpoint(mpi.comm(), path("checkpoint.h5"), sim.checkpoint(), checkpoint_meta,
                          exchange.decomposition_state());
     last_checkpoint = Clock::now();

@@ -1,5 +1,8 @@
 #include "io/RunFile.hpp"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cstdlib>
 #include <numeric>
@@ -104,6 +107,13 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
     throw h5::Error(path + ": holds another number of particles than the checkpoint");
   h5::read_rows(file_, "particles/all/id", 0, ids.size(), ids.data(), H5T_NATIVE_INT64);
   if (ids != ids_) throw h5::Error(path + ": holds other particle ids than the checkpoint");
+  {  // parameters/ describe the run as it goes on from here
+    const h5::Handle parameters = h5::open_group(file_, "parameters");
+    h5::write_attribute(parameters, "ranks", static_cast<std::int64_t>(size_));
+    h5::write_attribute(parameters, "trajectory_every", info.trajectory_every);
+    h5::write_attribute(parameters, "observables_every", observables_every_);
+    h5::write_attribute(parameters, "restarted_at_step", resume_step);
+  }
   const h5::Handle all = h5::open_group(file_, "particles/all");
   const h5::Handle box = h5::open_group(all, "box");
   box_ = open_series(box, "edges", resume_step);
@@ -443,6 +453,18 @@ void RunFile::write_observables(std::span<const core::StressSample> samples) {
 
 void RunFile::flush() {
   h5::check(H5Fflush(file_, H5F_SCOPE_GLOBAL), "flushing " + path_);
+}
+
+void RunFile::sync() {
+  flush();
+  MPI_Barrier(comm_);
+  if (rank_ == 0) {
+    const int fd = ::open(path_.c_str(), O_RDONLY);
+    if (fd >= 0) {
+      ::fsync(fd);
+      ::close(fd);
+    }
+  }
 }
 
 }  // namespace rheodem::io

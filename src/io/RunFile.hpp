@@ -56,6 +56,8 @@ class RunFile {
   void write_pairs(std::int64_t step, double time, std::span<const core::PairRecord> local);
   /// Collective: pushes everything written so far to the file.
   void flush();
+  /// Collective: flush(), then rank 0 makes the file durable (fsync), as a checkpoint is before it is renamed.
+  void sync();
 
   std::int64_t frames() const { return frames_; }
   std::int64_t pair_frames() const { return pair_frames_; }

@@ -138,6 +138,11 @@ def check_other_ranks(rheodem, scene, work, failures):
     run(rheodem, 1, [scene, "--out", part, "--set", f"run.steps={FIRST}"] + det)
     run(rheodem, 3, ["--restart", os.path.join(part, "checkpoint.h5"), "--set", f"run.steps={STEPS}"])
     same_outputs(full, part, failures, "deterministic, 1 rank continued on 3", stress_bits=False)
+    with h5py.File(os.path.join(part, "run.h5"), "r") as f:
+        p = f["parameters"].attrs
+        if p["ranks"] != 3 or p["restarted_at_step"] != FIRST:
+            failures.append(f"1 -> 3 ranks: run.h5 parameters say ranks {p['ranks']}, restarted at "
+                            f"{p.get('restarted_at_step')}")
 
 
 def check_sigusr1_mpiexec(rheodem, scene, work, failures):
