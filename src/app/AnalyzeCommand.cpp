@@ -370,6 +370,34 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
   } catch (const std::exception& e) {
     fit_error = e.what();
   }
+  // With several windows, ξ's error from their spread (jackknife: refit leaving one window out at a time) rather
+  // than from the fit's residuals, which ignore that neighbouring bins share pairs and windows share particles.
+  std::string xi_error_method = "fit covariance";
+  double xi_covariance_error = fit ? fit->xi_error : 0.0;
+  if (fit && windows >= 4) {
+    std::vector<double> leave_one_out;
+    for (std::size_t w = 0; w < windows; ++w) {
+      std::vector<double> c(r_bins);
+      for (std::size_t b = 0; b < r_bins; ++b) {
+        const double p = pairs[b] - correlation_rows[w * 2 * r_bins + r_bins + b];
+        c[b] =
+            p > 0 ? (product[b] - correlation_rows[w * 2 * r_bins + b]) / p : std::numeric_limits<double>::quiet_NaN();
+      }
+      try {
+        leave_one_out.push_back(analysis::fit_exponential(r_of, c, fit->r_min, fit->r_max).xi);
+      } catch (const std::exception&) {
+        break;
+      }
+    }
+    if (leave_one_out.size() == windows) {
+      const double mean =
+          std::accumulate(leave_one_out.begin(), leave_one_out.end(), 0.0) / static_cast<double>(windows);
+      double sum2 = 0.0;
+      for (const double x : leave_one_out) sum2 += (x - mean) * (x - mean);
+      fit->xi_error = std::sqrt(static_cast<double>(windows - 1) / static_cast<double>(windows) * sum2);
+      xi_error_method = "jackknife over " + std::to_string(windows) + " windows";
+    }
+  }
 
   // Stresses over the same steady state.
   std::optional<analysis::SteadyState> steady;
@@ -498,7 +526,12 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
       json.end_object();
       json.begin_object("correlation");
       if (fit) {
-        json.begin_object("xi").value("mean", fit->xi).value("stderr", fit->xi_error).end_object();
+        json.begin_object("xi")
+            .value("mean", fit->xi)
+            .value("stderr", fit->xi_error)
+            .value("stderr_method", xi_error_method)
+            .value("fit_covariance_stderr", xi_covariance_error)
+            .end_object();
         json.value("k", fit->k).value("k_stderr", fit->k_error);
         json.begin_array("fit_range").value("", fit->r_min).value("", fit->r_max).end_array();
         json.value("fit_points", static_cast<std::int64_t>(fit->points));
@@ -586,6 +619,7 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
         if (fit) {
           h5::write_attribute(g, "xi", fit->xi);
           h5::write_attribute(g, "xi_stderr", fit->xi_error);
+          h5::write_attribute(g, "xi_stderr_method", xi_error_method);
           h5::write_attribute(g, "k", fit->k);
           h5::write_attribute(g, "fit_r_min", fit->r_min);
           h5::write_attribute(g, "fit_r_max", fit->r_max);
@@ -613,8 +647,8 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
                     static_cast<double>(pair_frames.size()));
     std::printf("  lubrication fabric A_12  %.4g +- %.2g\n", fabric_mean[10].mean, fabric_mean[10].error);
     if (fit)
-      std::printf("  correlation length xi    %.4g +- %.2g d (fit over r in [%.2g, %.2g])\n", fit->xi, fit->xi_error,
-                  fit->r_min, fit->r_max);
+      std::printf("  correlation length xi    %.4g +- %.2g d (fit over r in [%.2g, %.2g]; error: %s)\n", fit->xi,
+                  fit->xi_error, fit->r_min, fit->r_max, xi_error_method.c_str());
     else
       std::printf("  correlation length: %s\n", fit_error.c_str());
     if (contact_share && fluid_share)
