@@ -91,6 +91,24 @@ TEST_CASE("lammps data: rheodem run starts from a triclinic LAMMPS data file, in
   CHECK(ids.size() == 64);
   CHECK_THAT(test::slurp(dir / "out" / "final_state.csv"), Contains("box lx=6 ly=6 lz=6 strain=0.2"));
 
+  // Exported as a LAMMPS dump, the particles keep the data file's ids (101…164), not shifted by one.
+  const auto dump = test::run_rheodem("export '" + (dir / "out" / "run.h5").string() + "' --lammps-dump '" +
+                                          (dir / "out.dump").string() + "' --frames -1",
+                                      dir);
+  INFO(dump.out << dump.err);
+  REQUIRE(dump.exit_code == 0);
+  {
+    std::ifstream in(dir / "out.dump");
+    std::string text;
+    while (std::getline(in, text) && text.rfind("ITEM: ATOMS", 0) != 0) {
+    }
+    std::vector<long> dumped;
+    while (std::getline(in, text) && !text.empty()) dumped.push_back(std::stol(text.substr(0, text.find(' '))));
+    REQUIRE(dumped.size() == 64);
+    CHECK(dumped.front() == 101);
+    CHECK(dumped.back() == 164);
+  }
+
   // The box is the file's: giving it again is refused before anything is written.
   const auto twice = test::run_rheodem(
       "run '" + (dir / "scene.toml").string() + "' --set box.lengths=[6,6,6] --out '" + (dir / "twice").string() + "'",

@@ -227,6 +227,7 @@ std::size_t write_lammps_dump(const ExportOptions& options) {
     // edges rows: (Lx, 0, 0), (xy, Ly, 0), (0, 0, Lz). LAMMPS' origin sits at −xy/2 (see the header comment).
     const double lx = edges[0], xy = edges[3], ly = edges[4], lz = edges[8];
     const double xlo = -0.5 * xy, xhi = xlo + lx;
+    const std::int64_t id_shift = run.id().front() <= 0 ? 1 - run.id().front() : 0;
     line.text().clear();
     line << "ITEM: TIMESTEP\n" << run.step(k) << "\nITEM: NUMBER OF ATOMS\n" << static_cast<std::int64_t>(n);
     line << "\nITEM: BOX BOUNDS xy xz yz pp pp pp\n";
@@ -234,7 +235,9 @@ std::size_t write_lammps_dump(const ExportOptions& options) {
     line << 0.0 << " " << ly << " " << 0.0 << "\n" << 0.0 << " " << lz << " " << 0.0 << "\n";
     line << "ITEM: ATOMS id type diameter x y z vx vy vz wx wy wz\n";
     for (std::size_t i = 0; i < n; ++i) {
-      line << run.id()[i] + 1;  // LAMMPS atom ids are positive; rheodem's start at 0
+      // LAMMPS atom ids are positive: a run of rheodem's own packing (ids from 0) is shifted by one; one started from
+      // a LAMMPS data file (ids from 1) keeps its ids.
+      line << run.id()[i] + id_shift;
       line.space() << static_cast<std::int64_t>(run.species()[i]) + 1;
       line.space() << run.diameter()[i];
       for (const std::vector<double>* field : {&x, &v, &w})
