@@ -187,6 +187,53 @@ std::string read_string_dataset(hid_t parent, const std::string& name) {
   return out;
 }
 
+namespace {
+
+/// Collective: writes the hyperslab (start, count) of `set` from `data` (its elements in order); a rank whose
+/// hyperslab is empty selects nothing but still takes part.
+void write_selection(hid_t set, const std::vector<hsize_t>& start, const std::vector<hsize_t>& count, const void* data,
+                     hid_t memory_type, const std::string& name) {
+  const Handle file_space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+  const hsize_t elements = std::accumulate(count.begin(), count.end(), hsize_t{1}, std::multiplies<>());
+  const hsize_t memory_elements = std::max<hsize_t>(elements, 1);
+  const Handle memory(H5Screate_simple(1, &memory_elements, nullptr), H5Sclose, "creating a memory space");
+  if (elements == 0) {
+    check(H5Sselect_none(file_space), "selecting nothing");
+    check(H5Sselect_none(memory), "selecting nothing");
+  } else {
+    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
+          "selecting rows of " + name);
+  }
+  const Handle dxpl = collective_transfer();
+  check(H5Dwrite(set, memory_type, memory, file_space, dxpl, data), "writing " + name);
+}
+
+/// Opens a growing dataset and cuts it to its first `keep` entries along the first axis; `tail` gets the rest of
+/// its shape.
+Handle open_cut(hid_t parent, const std::string& name, hsize_t keep, std::vector<hsize_t>& tail) {
+  Handle set = open_dataset(parent, name);
+  std::vector<hsize_t> dims = shape(parent, name);
+  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer records than expected");
+  tail.assign(dims.begin() + 1, dims.end());
+  dims[0] = keep;
+  check(H5Dset_extent(set, dims.data()), "shrinking " + name);
+  return set;
+}
+
+/// A chunked dataset of shape `dims` that may grow to `max_dims`, chunks never filled in advance.
+Handle create_growing(hid_t parent, const std::string& name, hid_t type, const std::vector<hsize_t>& dims,
+                      const std::vector<hsize_t>& max_dims, const std::vector<hsize_t>& chunk) {
+  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
+                     "creating the space of " + name);
+  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
+  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
+  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
+  return Handle(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+                "creating dataset " + name);
+}
+
+}  // namespace
+
 void write_rows(hid_t parent, const std::string& name, hid_t file_type, const std::vector<hsize_t>& dims,
                 hsize_t row_begin, hsize_t rows, const void* data, hid_t memory_type, bool checksum) {
   const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), nullptr), H5Sclose,
@@ -203,22 +250,10 @@ void write_rows(hid_t parent, const std::string& name, hid_t file_type, const st
   const Handle set(H5Dcreate2(parent, name.c_str(), file_type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
                    "creating dataset " + name);
   if (dims.empty() || dims[0] == 0 || row_elements == 0) return;  // nothing to write (and no storage to write to)
-  const Handle file_space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
-  const hsize_t elements = rows * row_elements;
-  const hsize_t memory_elements = std::max<hsize_t>(elements, 1);
-  const Handle memory(H5Screate_simple(1, &memory_elements, nullptr), H5Sclose, "creating a memory space");
-  if (elements == 0) {
-    check(H5Sselect_none(file_space), "selecting nothing");
-    check(H5Sselect_none(memory), "selecting nothing");
-  } else {
-    std::vector<hsize_t> start(dims.size(), 0), count(dims);
-    start[0] = row_begin;
-    count[0] = rows;
-    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
-          "selecting rows of " + name);
-  }
-  const Handle dxpl = collective_transfer();
-  check(H5Dwrite(set, memory_type, memory, file_space, dxpl, data), "writing " + name);
+  std::vector<hsize_t> start(dims.size(), 0), count(dims);
+  start[0] = row_begin;
+  count[0] = rows;
+  write_selection(set, start, count, data, memory_type, name);
 }
 
 std::vector<hsize_t> shape(hid_t parent, const std::string& name) {
@@ -267,12 +302,7 @@ double read_double_attribute(hid_t object, const std::string& name) {
 AppendableDataset AppendableDataset::open(hid_t parent, const std::string& name, hsize_t keep) {
   AppendableDataset d;
   d.name_ = name;
-  d.dataset_ = open_dataset(parent, name);
-  std::vector<hsize_t> dims = shape(parent, name);
-  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer records than expected");
-  d.record_.assign(dims.begin() + 1, dims.end());
-  dims[0] = keep;
-  check(H5Dset_extent(d.dataset_, dims.data()), "shrinking " + name);
+  d.dataset_ = open_cut(parent, name, keep, d.record_);
   d.records_ = keep;
   return d;
 }
@@ -294,42 +324,23 @@ AppendableDataset::AppendableDataset(hid_t parent, const std::string& name, hid_
   } else {
     chunk[0] = std::max<hsize_t>(1, 4096 / element);  // scalar series: a few thousand records per chunk
   }
-  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
-                     "creating the space of " + name);
-  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
-  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
-  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
-  dataset_ = Handle(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
-                    "creating dataset " + name);
+  dataset_ = create_growing(parent, name, type, dims, max_dims, chunk);
 }
 
 void AppendableDataset::append(const void* data, hsize_t row_begin, hsize_t rows, hid_t memory_type) {
   std::vector<hsize_t> dims{records_ + 1};
   dims.insert(dims.end(), record_.begin(), record_.end());
   check(H5Dset_extent(dataset_, dims.data()), "extending " + name_);
-  const Handle file_space(H5Dget_space(dataset_), H5Sclose, "getting the space of " + name_);
   std::vector<hsize_t> start(dims.size(), 0), count(dims);
   start[0] = records_;
   count[0] = 1;
-  hsize_t elements = rows;
-  if (!record_.empty()) {
+  if (record_.empty()) {
+    count[0] = rows;  // a scalar record: written by the rank that has it
+  } else {
     start[1] = row_begin;
     count[1] = rows;
-    for (std::size_t a = 1; a < record_.size(); ++a) elements *= record_[a];
   }
-  Handle memory_space;
-  if (elements == 0) {
-    const hsize_t one = 1;
-    memory_space = Handle(H5Screate_simple(1, &one, nullptr), H5Sclose, "creating a memory space");
-    check(H5Sselect_none(memory_space), "selecting nothing");
-    check(H5Sselect_none(file_space), "selecting nothing");
-  } else {
-    memory_space = Handle(H5Screate_simple(1, &elements, nullptr), H5Sclose, "creating a memory space");
-    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
-          "selecting rows of " + name_);
-  }
-  const Handle dxpl = collective_transfer();
-  check(H5Dwrite(dataset_, memory_type, memory_space, file_space, dxpl, data), "writing " + name_);
+  write_selection(dataset_, start, count, data, memory_type, name_);
   ++records_;
 }
 
@@ -342,24 +353,13 @@ GrowingRows::GrowingRows(hid_t parent, const std::string& name, hid_t type, std:
       H5Tget_size(type) * std::accumulate(row_.begin(), row_.end(), hsize_t{1}, std::multiplies<>());
   std::vector<hsize_t> chunk(dims);
   chunk[0] = std::max<hsize_t>(1, (hsize_t{1} << 20) / row_bytes);
-  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
-                     "creating the space of " + name);
-  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
-  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
-  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
-  dataset_ = Handle(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
-                    "creating dataset " + name);
+  dataset_ = create_growing(parent, name, type, dims, max_dims, chunk);
 }
 
 GrowingRows GrowingRows::open(hid_t parent, const std::string& name, hsize_t keep) {
   GrowingRows d;
   d.name_ = name;
-  d.dataset_ = open_dataset(parent, name);
-  std::vector<hsize_t> dims = shape(parent, name);
-  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer rows than expected");
-  d.row_.assign(dims.begin() + 1, dims.end());
-  dims[0] = keep;
-  check(H5Dset_extent(d.dataset_, dims.data()), "shrinking " + name);
+  d.dataset_ = open_cut(parent, name, keep, d.row_);
   d.rows_ = keep;
   return d;
 }
@@ -369,22 +369,10 @@ void GrowingRows::append(const void* data, hsize_t offset, hsize_t rows, hsize_t
   std::vector<hsize_t> dims{rows_ + total};
   dims.insert(dims.end(), row_.begin(), row_.end());
   check(H5Dset_extent(dataset_, dims.data()), "extending " + name_);
-  const Handle file_space(H5Dget_space(dataset_), H5Sclose, "getting the space of " + name_);
-  const hsize_t elements = rows * std::accumulate(row_.begin(), row_.end(), hsize_t{1}, std::multiplies<>());
-  const hsize_t memory_elements = std::max<hsize_t>(elements, 1);
-  const Handle memory(H5Screate_simple(1, &memory_elements, nullptr), H5Sclose, "creating a memory space");
-  if (elements == 0) {
-    check(H5Sselect_none(file_space), "selecting nothing");
-    check(H5Sselect_none(memory), "selecting nothing");
-  } else {
-    std::vector<hsize_t> start(dims.size(), 0), count(dims);
-    start[0] = rows_ + offset;
-    count[0] = rows;
-    check(H5Sselect_hyperslab(file_space, H5S_SELECT_SET, start.data(), nullptr, count.data(), nullptr),
-          "selecting rows of " + name_);
-  }
-  const Handle dxpl = collective_transfer();
-  check(H5Dwrite(dataset_, memory_type, memory, file_space, dxpl, data), "writing " + name_);
+  std::vector<hsize_t> start(dims.size(), 0), count(dims);
+  start[0] = rows_ + offset;
+  count[0] = rows;
+  write_selection(dataset_, start, count, data, memory_type, name_);
   rows_ += total;
 }
 
