@@ -325,8 +325,25 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
   std::vector<std::vector<double>> fabric_series(kFabricWidth, std::vector<double>(pair_frames.size()));
   for (std::size_t q = 0; q < pair_frames.size(); ++q)
     for (std::size_t c = 0; c < kFabricWidth; ++c) fabric_series[c][q] = fabric_rows[q * kFabricWidth + c];
+  // The fabric of an empty network is undefined: averaged over the frames where the network has pairs, and
+  // reported as empty when it has none in any frame (a dry run's lubrication network).
   std::vector<MeanError> fabric_mean(18);
-  for (std::size_t c = 0; c < 18; ++c) fabric_mean[c] = analysis::block_average(fabric_series[c]);
+  bool network_empty[2] = {true, true};
+  for (std::size_t net = 0; net < 2; ++net) {
+    std::vector<std::size_t> present;
+    for (std::size_t q = 0; q < pair_frames.size(); ++q)
+      if (fabric_series[18 + net][q] > 0) present.push_back(q);
+    network_empty[net] = present.empty();
+    for (std::size_t c = 9 * net; c < 9 * net + 9; ++c) {
+      if (present.empty()) {
+        fabric_mean[c].mean = fabric_mean[c].error = std::numeric_limits<double>::quiet_NaN();
+        continue;
+      }
+      std::vector<double> values;
+      for (const std::size_t q : present) values.push_back(fabric_series[c][q]);
+      fabric_mean[c] = analysis::block_average(values);
+    }
+  }
 
   std::vector<double> radial(radial_width, 0.0);
   for (std::size_t q = 0; q < pair_frames.size(); ++q)
@@ -451,7 +468,11 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
         o << info.pair_step[pair_frames[q]] << ',' << gammadot * info.pair_time[pair_frames[q]] << ','
           << fabric_series[18][q] << ',' << fabric_series[19][q];
         for (int net = 0; net < 2; ++net)
-          for (const int c : comps) o << ',' << fabric_series[static_cast<std::size_t>(9 * net + c)][q];
+          for (const int c : comps) {
+            o << ',';
+            if (fabric_series[static_cast<std::size_t>(18 + net)][q] > 0)  // empty network: no fabric
+              o << fabric_series[static_cast<std::size_t>(9 * net + c)][q];
+          }
         o << '\n';
       }
     }
@@ -506,6 +527,10 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
       json.begin_object("fabric");
       for (int net = 0; net < 2; ++net) {
         json.begin_object(net == 0 ? "contact" : "lubrication");
+        if (network_empty[net]) {
+          json.value("empty", true).end_object();
+          continue;
+        }
         json.begin_array("A");
         for (int a = 0; a < 3; ++a) {
           json.begin_array();
@@ -645,7 +670,10 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
                 fabric_mean[1].error,
                 std::accumulate(fabric_series[18].begin(), fabric_series[18].end(), 0.0) /
                     static_cast<double>(pair_frames.size()));
-    std::printf("  lubrication fabric A_12  %.4g +- %.2g\n", fabric_mean[10].mean, fabric_mean[10].error);
+    if (network_empty[1])
+      std::printf("  lubrication fabric       empty network (no pairs with 0 < h <= 0.05 d_ij)\n");
+    else
+      std::printf("  lubrication fabric A_12  %.4g +- %.2g\n", fabric_mean[10].mean, fabric_mean[10].error);
     if (fit)
       std::printf("  correlation length xi    %.4g +- %.2g d (fit over r in [%.2g, %.2g]; error: %s)\n", fit->xi,
                   fit->xi_error, fit->r_min, fit->r_max, xi_error_method.c_str());

@@ -452,6 +452,30 @@ def main():
             fail(f"--from-strain {LATER_STRAIN}: {later_counts} pair and velocity frames, not fewer than {counts}")
 
     log("checked against run.h5")
+    # 3b. a dry run: the lubrication network is empty, so its fabric is reported as empty (not as zero)
+    dry_scene = os.path.join(work, "dry.toml")
+    with open(dry_scene, "w") as fh:
+        fh.write(SCENE.replace("eta_hat = 0.01", "eta_hat = 0").replace("gammadot_hat = 0.01", "gammadot_hat = 0.001")
+                 .replace("strain = 0.6", "strain = 0.35").replace("= 500", "= 50").replace("= 250", "= 500")
+                 .replace(f"discard_strain = {FROM_STRAIN:g}", "discard_strain = 0.1"))
+    dry = run(rheodem, dry_scene, os.path.join(work, "dry"))
+    dry_out = os.path.join(work, "analysis-dry")
+    r = analyze(rheodem, dry, dry_out, 2)
+    if r.returncode != 0:
+        fail(f"analyze of a dry run exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
+    else:
+        doc = json.load(open(os.path.join(dry_out, "analysis.json")))
+        if doc["fabric"]["lubrication"] != {"empty": True}:
+            fail(f"dry run: lubrication fabric {doc['fabric']['lubrication']}, expected {{'empty': True}}")
+        if not doc["fabric"]["contact"]["A12"]["mean"] < 0:
+            fail(f"dry run: contact A12 {doc['fabric']['contact']['A12']} not negative")
+        if doc["stress"]["fluid_fraction"]["mean"] != 0:
+            fail(f"dry run: fluid fraction {doc['stress']['fluid_fraction']}")
+        header, rows = read_csv(os.path.join(dry_out, "fabric.csv"))
+        lub = [k for k, h in enumerate(header) if h.startswith("lubrication_") and h != "lubrication_pairs"]
+        if not rows or any(row[k] != "" for row in rows for k in lub):
+            fail("dry run: fabric.csv gives a lubrication fabric for an empty network")
+    log("checked a dry run")
     # 4. error cases: the runs and files they need
     no_pairs = run(rheodem, scene, os.path.join(work, "no-pairs"), ["output.pairs_every=0", "run.strain=0.3"])
     sparse = run(rheodem, scene, os.path.join(work, "sparse"), ["output.trajectory_every=6000"])
