@@ -284,7 +284,14 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
       constructed.emplace(params, restored->local, exchange);
     else
       constructed.emplace(params, box, mine, exchange);
-  } catch (const std::exception& e) {
+  } catch (const std::invalid_argument& e) {
+    // The constructor's input checks (box against the cut-off, dt) see the same global values on every rank and
+    // fail together: bad input. Anything else (an allocation, a length limit) may strike one rank alone while the
+    // others wait in a collective call, so it goes on to main, which aborts them all with its message.
+    throw io::SceneError(
+        std::string(resuming ? "the checkpoint cannot be continued: " : "the initial state cannot be run: ") +
+        e.what());
+  } catch (const core::InstabilityError& e) {  // the initial overlap check, reduced over ranks
     throw io::SceneError(
         std::string(resuming ? "the checkpoint cannot be continued: " : "the initial state cannot be run: ") +
         e.what());
