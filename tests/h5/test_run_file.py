@@ -102,6 +102,30 @@ def check_pairs(f, failures):
             want = f[f"observables/{obs}/value"][q]
             if not np.allclose(sigma, want, rtol=1e-9, atol=1e-12 * np.abs(want).max()):
                 failures.append(f"pairs at step {s}: {obs} from the pair records {sigma[0, 1]} vs {want[0, 1]}")
+        # The relative velocity is v_i − v_j as the force law saw it: the half-step velocities v(n) − dt f(n) / 2m of
+        # the frame at the same step, with j's Lees–Edwards image shift n_y γ̇ L_y e_x, n from the recorded r_ij.
+        frame_steps = list(f["particles/all/position/step"][()])
+        if s in frame_steps:
+            k_frame = frame_steps.index(s)
+            x = f["particles/all/position/value"][k_frame]
+            v = f["particles/all/velocity/value"][k_frame]
+            force = f["particles/all/force/value"][k_frame]
+            mass = np.pi * (2 * radius) ** 3 / 6
+            dt = f["parameters"].attrs["dt"]
+            v_half = v - 0.5 * dt * force / mass[:, None]
+            i, j = np.searchsorted(ids_all, ij[:, 0]), np.searchsorted(ids_all, ij[:, 1])
+            image_y = np.round((x[i, 1] - x[j, 1] - r[:, 1]) / edges[1, 1])
+            gammadot = float(re.search(r"^gammadot_hat = (\S+)$",
+                                       f["parameters/scene_resolved"][()].decode(), re.M).group(1))
+            expect = v_half[i] - v_half[j]
+            expect[:, 0] -= image_y * gammadot * edges[1, 1]
+            got = f["pairs/relative_velocity"][rows]
+            scale = np.abs(v).max()
+            if not np.allclose(got, expect, rtol=0, atol=1e-9 * scale):
+                failures.append(f"pairs at step {s}: relative velocity differs from the frame's half-step v_i - v_j "
+                                f"by up to {np.abs(got - expect).max()}")
+            if not np.any(image_y != 0):
+                failures.append(f"pairs at step {s}: no pair across the y boundary to check the Lees-Edwards shift")
     if not np.any(f["pairs/tangential_displacement"][()]):
         failures.append("pairs: no tangential history recorded in a frictional scene")
 
