@@ -95,7 +95,11 @@ RunFile::Series RunFile::open_series(hid_t parent, const std::string& name, std:
 
 RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info,
                  std::int64_t resume_step)
-    : comm_(comm), path_(path), observables_every_(std::max<std::int64_t>(1, info.observables_every)) {
+    : comm_(comm),
+      path_(path),
+      observables_every_(std::max<std::int64_t>(1, info.observables_every)),
+      frame_exchange_(comm),
+      pair_exchange_(comm) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
   set_rows(store);
@@ -174,7 +178,11 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
 }
 
 RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info)
-    : comm_(comm), path_(path), observables_every_(std::max<std::int64_t>(1, info.observables_every)) {
+    : comm_(comm),
+      path_(path),
+      observables_every_(std::max<std::int64_t>(1, info.observables_every)),
+      frame_exchange_(comm),
+      pair_exchange_(comm) {
   MPI_Comm_rank(comm_, &rank_);
   MPI_Comm_size(comm_, &size_);
   set_rows(store);
@@ -274,38 +282,26 @@ void RunFile::write_pairs(std::int64_t step, double time, std::span<const core::
   if (!has_pairs_) throw h5::Error(path_ + ": pair records were not enabled when the file was made");
   // To the writer of id_i's particle row (contiguous id ranges), then sorted: the frame is in (id_i, id_j) order.
   constexpr std::size_t kWidth = 18;
-  std::vector<int> send_counts(static_cast<std::size_t>(size_), 0), dest(local.size());
+  std::vector<int> dest(local.size());
   for (std::size_t k = 0; k < local.size(); ++k) {
     const auto row = static_cast<std::size_t>(std::lower_bound(ids_.begin(), ids_.end(), local[k].id_i) - ids_.begin());
     dest[k] = writer_of(std::min(row, ids_.size() - 1));
-    send_counts[static_cast<std::size_t>(dest[k])] += static_cast<int>(kWidth);
   }
-  std::vector<int> send_offsets(static_cast<std::size_t>(size_), 0), recv_counts(static_cast<std::size_t>(size_)),
-      recv_offsets(static_cast<std::size_t>(size_), 0);
-  std::partial_sum(send_counts.begin(), send_counts.end() - 1, send_offsets.begin() + 1);
-  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
-  std::partial_sum(recv_counts.begin(), recv_counts.end() - 1, recv_offsets.begin() + 1);
-  pair_send_.resize(local.size() * kWidth);
-  std::vector<int> fill(send_offsets);
+  pair_exchange_.plan(dest, kWidth);
   for (std::size_t k = 0; k < local.size(); ++k) {
     const core::PairRecord& r = local[k];
-    double* p = &pair_send_[static_cast<std::size_t>(fill[static_cast<std::size_t>(dest[k])])];
-    fill[static_cast<std::size_t>(dest[k])] += static_cast<int>(kWidth);
+    double* p = pair_exchange_.slot(k);
     *p++ = static_cast<double>(r.id_i), *p++ = static_cast<double>(r.id_j);
     for (const core::Vec3* v :
          {&r.normal, &r.contact_force, &r.lubrication_force, &r.relative_velocity, &r.tangential_displacement})
       *p++ = v->x, *p++ = v->y, *p++ = v->z;
     *p = r.gap;
   }
-  pair_received_.resize(static_cast<std::size_t>(recv_offsets.back() + recv_counts.back()));
-  MPI_Alltoallv(pair_send_.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, pair_received_.data(),
-                recv_counts.data(), recv_offsets.data(), MPI_DOUBLE, comm_);
-  const std::size_t n = pair_received_.size() / kWidth;
+  const std::vector<double>& received = pair_exchange_.exchange();
+  const std::size_t n = received.size() / kWidth;
   std::vector<std::size_t> order(n);
   std::iota(order.begin(), order.end(), 0);
-  auto key = [&](std::size_t k) {
-    return std::pair<double, double>{pair_received_[k * kWidth], pair_received_[k * kWidth + 1]};
-  };
+  auto key = [&](std::size_t k) { return std::pair<double, double>{received[k * kWidth], received[k * kWidth + 1]}; };
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return key(a) < key(b); });
 
   std::int64_t mine = static_cast<std::int64_t>(n), before = 0, total = 0;
@@ -315,7 +311,7 @@ void RunFile::write_pairs(std::int64_t step, double time, std::span<const core::
   std::vector<std::int64_t> ids(2 * n);
   std::vector<double> gap(n), column(3 * n);
   for (std::size_t q = 0; q < n; ++q) {
-    const double* p = &pair_received_[order[q] * kWidth];
+    const double* p = &received[order[q] * kWidth];
     ids[2 * q] = static_cast<std::int64_t>(p[0]), ids[2 * q + 1] = static_cast<std::int64_t>(p[1]);
     gap[q] = p[17];
   }
@@ -327,7 +323,7 @@ void RunFile::write_pairs(std::int64_t step, double time, std::span<const core::
                                  &pairs_.relative_velocity, &pairs_.tangential_displacement};
   for (std::size_t f = 0; f < 5; ++f) {
     for (std::size_t q = 0; q < n; ++q)
-      for (std::size_t a = 0; a < 3; ++a) column[3 * q + a] = pair_received_[order[q] * kWidth + 2 + 3 * f + a];
+      for (std::size_t a = 0; a < 3; ++a) column[3 * q + a] = received[order[q] * kWidth + 2 + 3 * f + a];
     vectors[f]->append(column.data(), offset, rows, all, H5T_NATIVE_DOUBLE);
   }
   const hsize_t one = rank_ == 0 ? 1 : 0;
@@ -347,7 +343,6 @@ int RunFile::writer_of(std::size_t row) const {
 template <class Pack>
 const std::vector<double>& RunFile::to_writers(const core::ParticleStore& store, std::size_t width, Pack pack) {
   const std::size_t record = width + 1;
-  std::vector<int> send_counts(static_cast<std::size_t>(size_), 0);
   std::vector<std::size_t>& row_of = row_of_;
   std::vector<int>& dest = dest_;
   row_of.resize(store.n_owned());
@@ -357,26 +352,14 @@ const std::vector<double>& RunFile::to_writers(const core::ParticleStore& store,
     if (row_of[i] >= ids_.size() || ids_[row_of[i]] != store.id[i])
       throw h5::Error(path_ + ": particle " + std::to_string(store.id[i]) + " was not there when the file was made");
     dest[i] = writer_of(row_of[i]);
-    send_counts[static_cast<std::size_t>(dest[i])] += static_cast<int>(record);
   }
-  std::vector<int> send_offsets(static_cast<std::size_t>(size_), 0), recv_counts(static_cast<std::size_t>(size_)),
-      recv_offsets(static_cast<std::size_t>(size_), 0);
-  std::partial_sum(send_counts.begin(), send_counts.end() - 1, send_offsets.begin() + 1);
-  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
-  std::partial_sum(recv_counts.begin(), recv_counts.end() - 1, recv_offsets.begin() + 1);
-  std::vector<double>& send = send_;
-  send.resize(static_cast<std::size_t>(send_offsets.back() + send_counts.back()));
-  std::vector<int> fill(send_offsets);
+  frame_exchange_.plan(dest, record);
   for (std::size_t i = 0; i < store.n_owned(); ++i) {
-    double* p = &send[static_cast<std::size_t>(fill[static_cast<std::size_t>(dest[i])])];
+    double* p = frame_exchange_.slot(i);
     p[0] = static_cast<double>(row_of[i]);
     pack(store, i, p + 1);
-    fill[static_cast<std::size_t>(dest[i])] += static_cast<int>(record);
   }
-  std::vector<double>& received = received_;
-  received.resize(static_cast<std::size_t>(recv_offsets.back() + recv_counts.back()));
-  MPI_Alltoallv(send.data(), send_counts.data(), send_offsets.data(), MPI_DOUBLE, received.data(), recv_counts.data(),
-                recv_offsets.data(), MPI_DOUBLE, comm_);
+  const std::vector<double>& received = frame_exchange_.exchange();
   const std::size_t rows = row_end_ - row_begin_;
   if (received.size() != rows * record)
     throw h5::Error(path_ + ": " + std::to_string(received.size() / record) + " particles arrived for " +

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "comm/RecordExchange.hpp"
 #include "core/Box.hpp"
 #include "core/ParticleStore.hpp"
 #include "core/Simulation.hpp"
@@ -85,6 +86,7 @@ class RunFile {
   std::vector<std::int64_t> ids_;  ///< all particle ids, ascending: row k holds ids_[k]
   std::size_t row_begin_ = 0, row_end_ = 0;
   std::int64_t observables_every_ = 1;
+  comm::RecordExchange frame_exchange_, pair_exchange_;  // buffers kept from frame to frame
   std::int64_t frames_ = 0;
   std::vector<double> frame_times_;
   std::size_t samples_written_ = 0;
@@ -98,7 +100,6 @@ class RunFile {
   bool has_pairs_ = false;
   PairSeries pairs_;
   std::int64_t pair_frames_ = 0;
-  std::vector<double> pair_send_, pair_received_;
 
   Series box_, position_, image_, velocity_, omega_, force_;
   Series stress_contact_, stress_fluid_, stress_kinetic_, stress_total_, strain_, contacts_, lubricated_;
@@ -111,7 +112,7 @@ class RunFile {
   const std::vector<double>& to_writers(const core::ParticleStore& store, std::size_t width, Pack pack);
 
   // Per-frame buffers, kept: fresh multi-MB allocations per frame cost more in page faults than the write itself.
-  std::vector<double> send_, received_, rows_, field_;
+  std::vector<double> rows_, field_;
   std::vector<std::int32_t> image_rows_;
   std::vector<std::size_t> row_of_;
   std::vector<int> dest_;
