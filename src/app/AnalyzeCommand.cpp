@@ -283,6 +283,8 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
   std::vector<double> correlation_rows(windows * 2 * r_bins, 0.0);
   const std::size_t n = info.ids.size();
   try {
+    const h5::Handle x_set = h5::open_dataset(file, "particles/all/position/value");
+    const h5::Handle v_set = h5::open_dataset(file, "particles/all/velocity/value");
     for (std::size_t w = static_cast<std::size_t>(rank); w < windows; w += static_cast<std::size_t>(ranks)) {
       std::vector<Vec3> mean(n), x0;
       for (std::size_t f = 0; f < per_window; ++f) {
@@ -290,8 +292,6 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
         // One frame at a time: positions and velocities of frame k (rows of the F×N×3 datasets).
         std::vector<double> xs(3 * n), vs(3 * n);
         {
-          const h5::Handle x_set = h5::open_dataset(file, "particles/all/position/value");
-          const h5::Handle v_set = h5::open_dataset(file, "particles/all/velocity/value");
           for (const auto& [set, out] : {std::pair<hid_t, double*>{x_set, xs.data()}, {v_set, vs.data()}}) {
             const h5::Handle space(H5Dget_space(set), H5Sclose, "getting a dataset space");
             const hsize_t first[3] = {k, 0, 0}, count[3] = {1, n, 3};

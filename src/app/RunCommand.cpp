@@ -334,18 +334,14 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
                                  static_cast<std::uint64_t>(Clock::now().time_since_epoch().count());
       std::snprintf(id, sizeof id, "%016llx", static_cast<unsigned long long>(word));
     }
-    MPI_Bcast(id, 17, MPI_CHAR, 0, mpi.comm());
-    run_id = id;
+    run_id = comm::broadcast(mpi.comm(), id);
   }
   file_info.run_id = run_id;
   std::optional<io::RunFile> run_file_storage;
   if (resuming && std::filesystem::exists(path("run.h5"))) {
     // Rank 0 looks first (alone, read-only), so that every rank takes the same branch below.
-    std::string problem = root ? io::RunFile::reopen_problem(path("run.h5"), run_id, n_total) : std::string();
-    int length = static_cast<int>(problem.size());
-    MPI_Bcast(&length, 1, MPI_INT, 0, mpi.comm());
-    problem.resize(static_cast<std::size_t>(length));
-    MPI_Bcast(problem.data(), length, MPI_CHAR, 0, mpi.comm());
+    const std::string problem = comm::broadcast(
+        mpi.comm(), root ? io::RunFile::reopen_problem(path("run.h5"), run_id, n_total) : std::string());
     if (problem.empty()) {
       run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info, first_step);
     } else {

@@ -26,12 +26,15 @@ std::string first_error(MPI_Comm comm, const std::string& local_error) {
   int first = local_error.empty() ? size : rank;
   MPI_Allreduce(MPI_IN_PLACE, &first, 1, MPI_INT, MPI_MIN, comm);
   if (first == size) return {};
-  int length = static_cast<int>(local_error.size());
-  MPI_Bcast(&length, 1, MPI_INT, first, comm);
-  std::string message = local_error;
-  message.resize(static_cast<std::size_t>(length));
-  MPI_Bcast(message.data(), length, MPI_CHAR, first, comm);
-  return message;
+  return broadcast(comm, local_error, first);
+}
+
+std::string broadcast(MPI_Comm comm, std::string text, int root) {
+  int length = static_cast<int>(text.size());
+  MPI_Bcast(&length, 1, MPI_INT, root, comm);
+  text.resize(static_cast<std::size_t>(length));
+  MPI_Bcast(text.data(), length, MPI_CHAR, root, comm);
+  return text;
 }
 
 }  // namespace rheodem::comm

@@ -25,6 +25,9 @@ class MpiContext {
   int size_ = 1;
 };
 
+/// Collective: `text` as rank `root` holds it, on every rank.
+std::string broadcast(MPI_Comm comm, std::string text, int root = 0);
+
 /// Collective: the message of the lowest rank whose `local_error` is not empty, on every rank ("" when no rank
 /// failed). An error that some ranks see is then raised by all of them together, none left waiting in a
 /// collective call.

@@ -256,9 +256,10 @@ void write_rows(hid_t parent, const std::string& name, hid_t file_type, const st
   write_selection(set, start, count, data, memory_type, name);
 }
 
-std::vector<hsize_t> shape(hid_t parent, const std::string& name) {
-  const Handle set = open_dataset(parent, name);
-  const Handle space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+namespace {
+
+/// The extent of a dataspace.
+std::vector<hsize_t> extent_of(hid_t space, const std::string& name) {
   const int rank = H5Sget_simple_extent_ndims(space);
   check(rank, "reading the rank of " + name);
   std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
@@ -266,13 +267,18 @@ std::vector<hsize_t> shape(hid_t parent, const std::string& name) {
   return dims;
 }
 
+}  // namespace
+
+std::vector<hsize_t> shape(hid_t parent, const std::string& name) {
+  const Handle set = open_dataset(parent, name);
+  const Handle space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
+  return extent_of(space, name);
+}
+
 void read_rows(hid_t parent, const std::string& name, hsize_t row_begin, hsize_t rows, void* out, hid_t memory_type) {
   const Handle set = open_dataset(parent, name);
   const Handle file_space(H5Dget_space(set), H5Sclose, "getting the space of " + name);
-  const int rank = H5Sget_simple_extent_ndims(file_space);
-  check(rank, "reading the rank of " + name);
-  std::vector<hsize_t> dims(static_cast<std::size_t>(rank));
-  check(H5Sget_simple_extent_dims(file_space, dims.data(), nullptr), "reading the shape of " + name);
+  const std::vector<hsize_t> dims = extent_of(file_space, name);
   if (dims.empty() || row_begin + rows > dims[0]) throw Error("HDF5: " + name + " has fewer rows than expected");
   const hsize_t elements = rows * std::accumulate(dims.begin() + 1, dims.end(), hsize_t{1}, std::multiplies<>());
   if (elements == 0) return;

@@ -76,6 +76,18 @@ std::string RunFile::reopen_problem(const std::string& path, const std::string& 
   return "";
 }
 
+RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store,
+                 std::int64_t observables_every)
+    : comm_(comm),
+      path_(path),
+      observables_every_(std::max<std::int64_t>(1, observables_every)),
+      frame_exchange_(comm),
+      pair_exchange_(comm) {
+  MPI_Comm_rank(comm_, &rank_);
+  MPI_Comm_size(comm_, &size_);
+  set_rows(store);
+}
+
 RunFile::Series RunFile::open_series(hid_t parent, const std::string& name, std::int64_t resume_step) {
   const h5::Handle group = h5::open_group(parent, name);
   const hsize_t records = h5::shape(group, "step").at(0);
@@ -95,14 +107,7 @@ RunFile::Series RunFile::open_series(hid_t parent, const std::string& name, std:
 
 RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info,
                  std::int64_t resume_step)
-    : comm_(comm),
-      path_(path),
-      observables_every_(std::max<std::int64_t>(1, info.observables_every)),
-      frame_exchange_(comm),
-      pair_exchange_(comm) {
-  MPI_Comm_rank(comm_, &rank_);
-  MPI_Comm_size(comm_, &size_);
-  set_rows(store);
+    : RunFile(comm, path, store, info.observables_every) {
   file_ = h5::open_file(path, comm_, true);
   if (!h5::exists(file_, "particles/all/id") || !h5::exists(file_, "observables/stress_total"))
     throw h5::Error(path + ": not a rheodem run file");
@@ -178,14 +183,7 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
 }
 
 RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, const RunFileInfo& info)
-    : comm_(comm),
-      path_(path),
-      observables_every_(std::max<std::int64_t>(1, info.observables_every)),
-      frame_exchange_(comm),
-      pair_exchange_(comm) {
-  MPI_Comm_rank(comm_, &rank_);
-  MPI_Comm_size(comm_, &size_);
-  set_rows(store);
+    : RunFile(comm, path, store, info.observables_every) {
   const std::size_t n = ids_.size();
   const hsize_t rows = row_end_ - row_begin_;
 

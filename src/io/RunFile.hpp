@@ -73,6 +73,8 @@ class RunFile {
     h5::AppendableDataset step, time, value;
   };
   Series make_series(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record);
+  /// What both public constructors share: the communicator, cadence and the id table of the rows.
+  RunFile(MPI_Comm comm, const std::string& path, const core::ParticleStore& store, std::int64_t observables_every);
   void append_time(Series& s, std::int64_t step, double time);
   /// The id table and this rank's rows, from the owned particles of every rank.
   void set_rows(const core::ParticleStore& store);
