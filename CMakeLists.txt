@@ -82,7 +82,7 @@ target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::comm rheodem::ana
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)
 
-add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp)
+add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/OutputDirectory.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
 # The analyze command runs scripts/plot_analysis.py from the source tree.

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "analysis/Rheology.hpp"
+#include "app/OutputDirectory.hpp"
 #include "comm/HaloExchange.hpp"
 #include "core/Packing.hpp"
 #include "core/Simulation.hpp"
@@ -98,6 +99,29 @@ void write_state(const std::string& path, std::vector<core::ParticleState> state
   io::write_particle_csv(path, std::move(state), {line.str(), what});
 }
 
+/// The message of what `action` threw, or "" when it returned.
+template <class Action>
+std::string capture_error(Action action) {
+  try {
+    action();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return {};
+}
+
+/// `message`, with the likely cause added when the file system of `dir` is (nearly) full: a failed write's own
+/// error (an HDF5 call, a stream) seldom says so.
+std::string with_disk_hint(std::string message, const std::string& dir) {
+  std::error_code ec;
+  const auto space = std::filesystem::space(dir.empty() ? "." : dir, ec);
+  constexpr std::uintmax_t kNearlyFull = 4u << 20;  // less than a frame of a 30 000-particle run
+  if (!ec && space.available < kNearlyFull)
+    message += " (the file system of '" + dir + "' is full: " + std::to_string(space.available / 1024) +
+               " KiB free; free some space or choose another --out)";
+  return message;
+}
+
 std::string kernel_name(const core::SimulationParams& p) {
   std::string s = p.fluid.enabled()
                       ? (p.fluid.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
@@ -161,9 +185,15 @@ std::string drop_resolved_key(const std::string& text, const std::string& sectio
   return out.str();
 }
 
-}  // namespace
+/// The directory a run writes to: --out, else the checkpoint's directory for a continued run, else
+/// runs/<scene name>.
+std::string output_directory_of(const RunOptions& options) {
+  if (!options.out_dir.empty()) return options.out_dir;
+  if (!options.restart.empty()) return std::filesystem::path(options.restart).parent_path().string();
+  return "runs/" + std::filesystem::path(options.scene).stem().string();
+}
 
-int run_command(const RunOptions& options, comm::MpiContext& mpi) {
+int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   const bool root = mpi.rank() == 0;
   const bool resuming = !options.restart.empty();
   if (resuming == !options.scene.empty()) throw io::SceneError("give a scene file or --restart CHECKPOINT (not both)");
@@ -198,12 +228,21 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   } else {
     scene = io::load_scene(options.scene, options.overrides);
   }
-  const std::string out_dir = !options.out_dir.empty() ? options.out_dir
-                              : resuming               ? std::filesystem::path(options.restart).parent_path().string()
-                                                       : "runs/" + std::filesystem::path(options.scene).stem().string();
+  const std::string out_dir = output_directory_of(options);
   auto path = [&](const char* name) {
     return (std::filesystem::path(out_dir.empty() ? "." : out_dir) / name).string();
   };
+  // The directory is vetted before the initial state is made (a packing may take minutes) and cleared only once
+  // the input has passed every check below.
+  OutputPlan output_plan;
+  output_plan.dir = out_dir;
+  output_plan.overwrite = options.overwrite;
+  output_plan.continued_checkpoint = options.restart;
+  for (const std::string& input : {options.scene, scene.initial_file, options.restart})
+    if (!input.empty()) output_plan.inputs.push_back(input);
+  if (const std::string problem = comm::broadcast(mpi.comm(), root ? output_directory_problem(output_plan) : "");
+      !problem.empty())
+    throw io::SceneError(problem);
 
   comm::DecompositionOptions decomposition;
   decomposition.kind = scene.decomposition == "metis" ? comm::DecompositionOptions::Kind::Metis
@@ -300,21 +339,11 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   core::Simulation& sim = *constructed;
   const std::int64_t first_step = sim.step_count();
 
-  // Input is valid: only now is anything written. Outputs of an earlier run in the same directory go first, so
-  // that the directory never mixes two runs (a continued run keeps run.h5 and the checkpoint it continues).
-  if (root) {
-    std::filesystem::create_directories(out_dir.empty() ? "." : out_dir);
-    for (const char* name : {"summary.json", "stress.csv", "final_state.csv", "last_good_state.csv"})
-      std::filesystem::remove(path(name));
-    if (!resuming) {
-      std::filesystem::remove(path("run.h5"));
-      std::filesystem::remove(path("run.xdmf"));
-      std::filesystem::remove(path("checkpoint.h5"));
-    }
-    std::filesystem::remove(path("checkpoint.h5.tmp"));  // left by a run killed while writing one
-  }
-  // Every rank waits for the directory before the collective create of run.h5.
-  MPI_Barrier(mpi.comm());
+  // Input is valid: only now is anything written or removed (OutputDirectory.hpp: what a run may replace).
+  if (const std::string problem = comm::first_error(
+          mpi.comm(), root ? capture_error([&] { prepare_output_directory(output_plan); }) : std::string());
+      !problem.empty())
+    throw io::SceneError(problem);
   const std::int64_t trajectory_every = scene.trajectory_interval(params.dt);
   io::RunFileInfo file_info;
   file_info.scene_text = scene.text;
@@ -463,16 +492,23 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     // Keep what is known to be good. After an instability every rank is here together, so the state can be
     // gathered; after any other error on many ranks the others may be waiting in a collective (main aborts them).
     const bool collective = dynamic_cast<const core::InstabilityError*>(&e) != nullptr;
+    std::string salvage_failure;
     if (collective || mpi.size() == 1) {
-      run_file.write_observables(sim.samples());
-      run_file.flush();
-      const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
-      if (root) {
-        write_state(path("last_good_state.csv"), good, sim.last_good_box(),
-                    "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
-        io::write_stress_csv(path("stress.csv"), sim.samples());
-      }
+      salvage_failure = capture_error([&] {
+        run_file.write_observables(sim.samples());
+        run_file.flush();
+        const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
+        if (root) {
+          write_state(path("last_good_state.csv"), good, sim.last_good_box(),
+                      "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+          io::write_stress_csv(path("stress.csv"), sim.samples());
+        }
+      });
     }
+    // The first failure is the one to report; one met while saving what was good only adds to it.
+    if (!salvage_failure.empty())
+      throw std::runtime_error(std::string(e.what()) + "; then saving the last good state failed: " +
+                               salvage_failure);
     throw;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();
@@ -566,7 +602,23 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
     std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 ("
               << run_file.frames() << " frames), checkpoint.h5" << std::endl;
   }
+  if (root) remove_stale_outputs(out_dir);
   return 0;
+}
+
+}  // namespace
+
+int run_command(const RunOptions& options, comm::MpiContext& mpi) {
+  try {
+    return run_and_write(options, mpi);
+  } catch (const io::SceneError&) {
+    throw;
+  } catch (const core::InstabilityError&) {
+    throw;
+  } catch (const std::exception& e) {
+    // A failed write (HDF5, a stream) seldom says that the disk is full: say it when it is.
+    throw std::runtime_error(with_disk_hint(e.what(), output_directory_of(options)));
+  }
 }
 
 }  // namespace rheodem::app

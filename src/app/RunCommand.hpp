@@ -13,7 +13,8 @@ struct RunOptions {
   std::string scene;    ///< empty when continuing from a checkpoint
   std::string restart;  ///< checkpoint to continue from (--restart)
   std::vector<std::string> overrides;
-  std::string out_dir;  ///< empty: runs/<scene stem>
+  std::string out_dir;     ///< empty: runs/<scene stem>
+  bool overwrite = false;  ///< replace the results of an earlier run in out_dir (app/OutputDirectory.hpp)
 };
 
 /// Returns the process exit code. Bad input throws io::SceneError before anything is written; an unstable run

@@ -3,7 +3,10 @@
 // `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`, `rheodem analyze RUN.h5 [--from-strain S] [--out
 // DIR]`.
 #include <CLI/CLI.hpp>
+#include <cstdlib>
+#include <exception>
 #include <iostream>
+#include <string>
 
 #include "app/AnalyzeCommand.hpp"
 #include "app/ExportCommand.hpp"
@@ -12,7 +15,32 @@
 #include "core/Simulation.hpp"
 #include "io/Scene.hpp"
 
+namespace {
+
+/// What ends the process when an exception escapes a destructor or a noexcept function: the message, then every
+/// rank stopped (a rank that died alone would leave the others waiting in a collective call).
+[[noreturn]] void terminate_all_ranks() {
+  std::string what = "an unknown error";
+  if (const std::exception_ptr current = std::current_exception()) {
+    try {
+      std::rethrow_exception(current);
+    } catch (const std::exception& e) {
+      what = e.what();
+    } catch (...) {
+    }
+  }
+  std::cerr << "rheodem: fatal error: " << what << std::endl;
+  int initialised = 0, finalised = 0;
+  MPI_Initialized(&initialised);
+  MPI_Finalized(&finalised);
+  if (initialised && !finalised) MPI_Abort(MPI_COMM_WORLD, 1);
+  std::abort();
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  std::set_terminate(terminate_all_ranks);
   rheodem::comm::MpiContext mpi(argc, argv);
   CLI::App cli{"rheodem: discrete element rheology of dense non-Brownian suspensions"};
   cli.require_subcommand(1);
@@ -23,6 +51,9 @@ int main(int argc, char** argv) {
                       "continue the run saved in this checkpoint (DIR/checkpoint.h5) on any number of ranks");
   run_cmd->add_option("--set", run.overrides, "override a scene key: section.key=value (repeatable)");
   run_cmd->add_option("--out", run.out_dir, "output directory (default runs/<scene name>)");
+  run_cmd->add_flag("--overwrite", run.overwrite,
+                    "replace the results of an earlier run in the output directory (without it such a directory is "
+                    "refused; a run continued with --restart in its own directory needs no flag)");
   cli.add_subcommand("keys", "list every scene key with its default and meaning");
   rheodem::app::ExportOptions exported;
   auto* export_cmd = cli.add_subcommand("export", "convert the trajectory of a run file (run.h5) for other programs");
@@ -68,10 +99,15 @@ int main(int argc, char** argv) {
                 << std::endl;
     code = 3;
   } catch (const std::exception& e) {
+    // An error that only some ranks see must not leave the others waiting in a collective: it ends them all
+    // (io/Hdf5.hpp: no collective close is attempted while such an error unwinds).
+    if (mpi.size() > 1) {
+      std::cerr << "rheodem: error on rank " << mpi.rank() << " of " << mpi.size() << ": " << e.what()
+                << "\nrheodem: stopping every rank" << std::endl;
+      MPI_Abort(mpi.comm(), 1);
+    }
     std::cerr << "rheodem: error: " << e.what() << std::endl;
     code = 1;
-    // An error that only some ranks see must not leave the others waiting in a collective.
-    if (mpi.size() > 1) MPI_Abort(mpi.comm(), code);
   }
   return code;
 }

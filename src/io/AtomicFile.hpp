@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdio>
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -13,7 +15,7 @@ namespace rheodem::io {
 class AtomicFile {
  public:
   explicit AtomicFile(std::string path) : path_(std::move(path)), tmp_(path_ + ".tmp"), out_(tmp_) {
-    if (!out_) throw std::runtime_error("cannot write '" + tmp_ + "'");
+    if (!out_) throw std::runtime_error("cannot write '" + tmp_ + "'" + system_reason());
     out_.precision(17);
   }
   ~AtomicFile() {
@@ -30,13 +32,16 @@ class AtomicFile {
 
   void commit() {
     out_.flush();
-    if (!out_) throw std::runtime_error("error while writing '" + tmp_ + "'");
+    if (!out_) throw std::runtime_error("error while writing '" + tmp_ + "'" + system_reason());
     out_.close();
     std::filesystem::rename(tmp_, path_);
     committed_ = true;
   }
 
  private:
+  /// The reason the last failed system call gave (a stream keeps no error of its own), as ": reason".
+  static std::string system_reason() { return errno != 0 ? std::string(": ") + std::strerror(errno) : std::string(); }
+
   std::string path_, tmp_;
   std::ofstream out_;
   bool committed_ = false;

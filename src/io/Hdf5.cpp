@@ -1,6 +1,7 @@
 #include "io/Hdf5.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
@@ -35,8 +36,19 @@ void Handle::reset() {
   id_ = -1;
 }
 
+namespace {
+std::atomic<bool> g_shares_files{false};
+}  // namespace
+
+bool shares_files_between_ranks() {
+  return g_shares_files.load(std::memory_order_relaxed);
+}
+
 Handle parallel_access(MPI_Comm comm) {
   silence_errors();
+  int ranks = 1;
+  MPI_Comm_size(comm, &ranks);
+  if (ranks > 1) g_shares_files.store(true, std::memory_order_relaxed);
   Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "creating a file-access property list");
   check(H5Pset_fapl_mpio(fapl, comm, MPI_INFO_NULL), "selecting the MPI-IO driver");
   // Metadata written collectively by all ranks (one writer, no independent metadata traffic).

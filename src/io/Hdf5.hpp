@@ -12,6 +12,7 @@
 #include <cstdint>
 #include <span>
 #include <stdexcept>
+#include <exception>
 #include <string>
 #include <vector>
 
@@ -30,6 +31,9 @@ inline void check(long long status, const std::string& what) {
 /// Stops HDF5 printing its error stack on failures (once per process).
 void silence_errors();
 
+/// Whether this process has opened a file through MPI-IO on more than one rank (parallel_access).
+bool shares_files_between_ranks();
+
 /// An owned HDF5 identifier.
 class Handle {
  public:
@@ -37,7 +41,14 @@ class Handle {
   Handle() = default;
   /// Takes ownership of `id`; throws Error(what) if id < 0.
   Handle(hid_t id, Closer close, const std::string& what);
-  ~Handle() { reset(); }
+  /// Closes the identifier, except while an exception unwinds a process that shares files with other ranks: there
+  /// H5Fclose (and the metadata flushes of other closes) is collective, and the ranks that did not fail may never
+  /// join it, so closing would hang the failing rank before it reaches MPI_Abort (main). The abort ends the
+  /// process; an error all ranks raise together leaves the identifiers to HDF5's own close at MPI_Finalize.
+  ~Handle() {
+    if (std::uncaught_exceptions() > 0 && shares_files_between_ranks()) return;
+    reset();
+  }
   Handle(Handle&& o) noexcept : id_(o.id_), close_(o.close_) { o.id_ = -1; }
   Handle& operator=(Handle&& o) noexcept;
   Handle(const Handle&) = delete;
