@@ -80,3 +80,11 @@ add_test(NAME "analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with r
                  ${CMAKE_CURRENT_BINARY_DIR}/work/analyze)
 set_tests_properties("analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with run.h5, error cases"
                      PROPERTIES LABELS "analysis;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# Failures during a run: a write failure on rank 0 or rank 1 of 2 and 3 ranks, and a full disk (a small tmpfs), each
+# end every rank with one message under a timeout; results of earlier runs and a run's own inputs are never destroyed.
+add_test(NAME "h5: write failures on any rank and a full disk end every rank; results are never destroyed"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_failures.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/h5-failures)
+set_tests_properties("h5: write failures on any rank and a full disk end every rank; results are never destroyed"
+                     PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)

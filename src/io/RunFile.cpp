@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstdlib>
 #include <numeric>
 #include <set>
@@ -371,6 +372,17 @@ const std::vector<double>& RunFile::to_writers(const core::ParticleStore& store,
   return rows_;
 }
 
+void throw_injected_write_failure(int rank, std::int64_t frame) {
+  static const char* const spec = std::getenv("RHEODEM_INJECT_WRITE_FAILURE");
+  if (spec == nullptr) return;
+  int failing_rank = -1;
+  long long failing_frame = -1;
+  if (std::sscanf(spec, "%d:%lld", &failing_rank, &failing_frame) != 2) return;
+  if (rank == failing_rank && frame == failing_frame)
+    throw h5::Error("HDF5: writing trajectory frame " + std::to_string(frame) +
+                    " failed (injected by RHEODEM_INJECT_WRITE_FAILURE)");
+}
+
 void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store) {
   constexpr std::size_t kWidth = 15;  // x, image, v, ω, f
   const std::vector<double> rows =
@@ -395,6 +407,9 @@ void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, 
   };
   for (std::size_t r = 0; r < n; ++r)
     for (std::size_t a = 0; a < 3; ++a) image[3 * r + a] = static_cast<std::int32_t>(rows[r * kWidth + 3 + a]);
+  // Here, between the exchange and the collective writes, a rank that fails leaves the others inside a collective
+  // call: the failure the error path must survive (tests/h5/test_failures.py injects it).
+  throw_injected_write_failure(rank_, frames_);
 
   // Box vectors as rows: a = (Lx, 0, 0), b = (xy, Ly, 0), c = (0, 0, Lz) (H5MD "edges" as a D × D matrix).
   const core::Vec3 l = box.lengths();

@@ -32,6 +32,11 @@ struct RunFileInfo {
   std::string run_id;            ///< the run's identity (parameters/run_id), checked by a restart
 };
 
+/// Test hook for the error path of a multi-rank run: with RHEODEM_INJECT_WRITE_FAILURE="RANK:FRAME" in the
+/// environment, rank RANK fails (throws h5::Error) as a full disk would when it writes trajectory frame FRAME
+/// (0 = the initial frame), while the other ranks go on into the collective write.
+void throw_injected_write_failure(int rank, std::int64_t frame);
+
 class RunFile {
  public:
   /// Collective: creates `path` (replacing any earlier file) with the H5MD layout for the owned particles of
