@@ -60,6 +60,7 @@ target_link_libraries(rheodem_comm PUBLIC rheodem::core MPI::MPI_CXX PRIVATE rhe
 add_library(rheodem::comm ALIAS rheodem_comm)
 
 add_library(rheodem_analysis STATIC
+  src/analysis/SteadyDetection.cpp
   src/analysis/BlockAverage.cpp
   src/analysis/Rheology.cpp
   src/analysis/Microstructure.cpp

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "analysis/Rheology.hpp"
+#include "analysis/SteadyDetection.hpp"
 #include "app/OutputDirectory.hpp"
 #include "comm/HaloExchange.hpp"
 #include "core/Packing.hpp"
@@ -166,7 +167,8 @@ const char* signal_name(int signal_number) {
 /// would make it another run (start one from final_state.csv instead).
 bool restart_may_change(const std::string& key) {
   for (const char* prefix : {"run.strain", "run.steps", "run.progress_seconds", "run.discard_strain",
-                             "run.discard_steps", "output.", "parallel.decomposition", "parallel.rebalance_"})
+                             "run.discard_steps", "run.target_error", "run.max_strain", "run.min_strain", "output.",
+                             "parallel.decomposition", "parallel.rebalance_"})
     if (key.rfind(prefix, 0) == 0) return true;
   return false;
 }
@@ -183,6 +185,63 @@ std::string drop_resolved_key(const std::string& text, const std::string& sectio
     out << line << '\n';
   }
   return out.str();
+}
+
+/// The steady-state stopping rule of a run (analysis/SteadyDetection.hpp): tested every kCheckStrain of strain, at a
+/// sampling step, so that the steps it is tested at depend only on the scene and dt (the same on every rank count and
+/// after a restart).
+class SteadyStop {
+ public:
+  static constexpr double kCheckStrain = 0.05;
+
+  SteadyStop(const io::Scene& scene, double strain_per_step) : enabled_(scene.stops_when_steady()) {
+    if (scene.stops_when_steady()) {
+      test_.target_error = *scene.target_error;
+      test_.min_strain = *scene.min_strain;
+    }
+    const auto steps = static_cast<std::int64_t>(std::ceil(kCheckStrain / std::max(strain_per_step, 1e-300)));
+    every_ = std::max<std::int64_t>(1, (steps + scene.sample_every - 1) / scene.sample_every) * scene.sample_every;
+  }
+  bool checks_at(std::int64_t step) const { return enabled_ && step % every_ == 0; }
+  analysis::SteadyVerdict test(const std::vector<core::StressSample>& samples) const {
+    return analysis::test_steady(samples, test_);
+  }
+  /// The verdict at the end of a run, for summary.json and the console. A fixed-length run is tested too (with the
+  /// default target), so that a user learns whether its discarded start-up covered the transient.
+  io::StoppingReport verdict(const std::vector<core::StressSample>& samples, const io::Scene& scene) const {
+    io::StoppingReport r;
+    r.mode = enabled_ ? "steady" : "length";
+    r.target_error = test_.target_error;
+    r.test = test(samples);
+    r.transient_end_strain = r.test.transient_end_strain;
+    if (!enabled_ && r.test.settled && scene.gammadot_hat > 0.0 && r.transient_end_strain > scene.discard_strain)
+      r.warning = "the averages include part of the start-up transient: MSER-5 finds it ends at strain " +
+                  std::to_string(r.transient_end_strain) + ", after run.discard_strain = " +
+                  std::to_string(scene.discard_strain);
+    return r;
+  }
+
+ private:
+  bool enabled_;
+  analysis::SteadyTest test_;
+  std::int64_t every_ = 1;
+};
+
+/// The console's account of the steady-state test: what was found, and a warning when the result is not steady.
+void print_stopping(const io::StoppingReport& s, double strain) {
+  const analysis::SteadyVerdict& t = s.test;
+  if (s.steady()) {
+    std::printf("rheodem: steady from strain %.3g (MSER-5): relative errors sigma_xy %.2g%%, P %.2g%% over %zu "
+                "independent blocks",
+                s.transient_end_strain, 100.0 * t.error_sigma_xy, 100.0 * t.error_pressure, t.independent_blocks);
+    if (s.mode == "steady") std::printf(", target %.2g%% reached at strain %.4g", 100.0 * s.target_error, strain);
+    std::printf("\n");
+  } else {
+    std::cerr << "rheodem: warning: not steady" << (s.mode == "steady" ? " at the end of the run" : "") << ": "
+              << t.reason << std::endl;
+  }
+  if (!s.warning.empty()) std::cerr << "rheodem: warning: " << s.warning << std::endl;
+  std::fflush(stdout);
 }
 
 /// The directory a run writes to: --out, else the checkpoint's directory for a continued run, else
@@ -307,13 +366,16 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
               << " (" << limits.limited_by << " limit); beyond that the stresses were measured to go wrong or the "
               << "run unstable (bench/bench_accuracy.py)\n";
   }
+  const double strain_to_run = scene.stops_when_steady() ? *scene.max_strain : scene.strain.value_or(0.0);
   const double wanted_steps = scene.steps ? static_cast<double>(*scene.steps)
-                                          : std::ceil(*scene.strain / (params.shear_rate * params.dt) - 1e-9);
+                                          : std::ceil(strain_to_run / (params.shear_rate * params.dt) - 1e-9);
   if (!(wanted_steps <= 1e13)) {
-    throw io::SceneError(scene.source + ": run.strain / (shear.gammadot_hat * dt) = " + std::to_string(wanted_steps) +
+    throw io::SceneError(scene.source + ": " + (scene.stops_when_steady() ? "run.max_strain" : "run.strain") +
+                         " / (shear.gammadot_hat * dt) = " + std::to_string(wanted_steps) +
                          " steps; at most 1e13 are allowed: raise the shear rate or lower the strain");
   }
   const auto n_steps = static_cast<std::int64_t>(wanted_steps);
+  const SteadyStop steady_stop(scene, params.shear_rate * params.dt);
 
   // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
   // ranks fail it together.
@@ -436,7 +498,9 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
               << (scene.dt && !resuming ? "run.dt"
                   : resuming            ? "from the checkpoint"
                                         : limits.limited_by + " limit")
-              << "), " << n_steps << " steps, kernel " << kernel_name(params) << "\nrheodem: output in " << out_dir
+              << "), " << (scene.stops_when_steady() ? "until steady (at most " : "") << n_steps << " steps"
+              << (scene.stops_when_steady() ? ")" : "") << ", kernel " << kernel_name(params)
+              << "\nrheodem: output in " << out_dir
               << std::endl;
     if (resuming) std::cout << "rheodem: continuing from " << options.restart << " at step " << first_step << std::endl;
   }
@@ -445,6 +509,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   const auto start = Clock::now();
   auto last_report = start;
   int stopped_by = 0;
+  bool stopped_steady = false;
   try {
     while (sim.step_count() < n_steps) {
       core::StepRequests requests;
@@ -469,6 +534,10 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
       const core::StepRequests& agreed = sim.agreed_requests();
       if (agreed.stop) {
         stopped_by = g_stop_signal != 0 ? static_cast<int>(g_stop_signal) : SIGTERM;
+        break;
+      }
+      if (steady_stop.checks_at(step) && steady_stop.test(sim.samples()).may_stop) {
+        stopped_steady = true;
         break;
       }
       if (step < n_steps && (agreed.checkpoint || (scene.checkpoint_every > 0 && step % scene.checkpoint_every == 0)))
@@ -527,7 +596,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   report.steps_this_run = sim.step_count() - first_step;
   report.steps_wanted = n_steps;
   report.restarted_from_step = resuming ? first_step : -1;
-  report.completed = sim.step_count() >= n_steps;
+  report.completed = stopped_steady || sim.step_count() >= n_steps;
   if (stopped_by != 0 && !report.completed) report.stopped_by = signal_name(stopped_by);
   report.dt = params.dt;
   report.dt_limits = limits;
@@ -549,8 +618,11 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   }
   report.kernel = kernel_name(params);
   try {
-    report.steady = analysis::steady_state(sim.samples(), params.shear_rate, params.fluid.eta, n_total,
-                                           scene.discard_strain, scene.discard_steps);
+    report.stopping = steady_stop.verdict(sim.samples(), scene);
+    // A steady-targeted run averages from the transient end it found; a fixed-length one from its discard keys.
+    report.steady = analysis::steady_state(
+        sim.samples(), params.shear_rate, params.fluid.eta, n_total,
+        scene.stops_when_steady() ? report.stopping.transient_end_strain : scene.discard_strain, scene.discard_steps);
   } catch (const std::runtime_error& e) {
     report.steady_error = e.what();
   }
@@ -599,6 +671,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
     } else {
       std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
     }
+    print_stopping(report.stopping, report.strain);
     std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 ("
               << run_file.frames() << " frames), checkpoint.h5" << std::endl;
   }

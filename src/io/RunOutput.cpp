@@ -42,6 +42,27 @@ void write_stress_csv(const std::string& path, const std::vector<core::StressSam
   file.commit();
 }
 
+namespace {
+/// "stopping": the steady-state test at the end of the run and what it decided.
+void put_stopping(JsonWriter& json, const StoppingReport& s) {
+  const analysis::SteadyVerdict& t = s.test;
+  json.begin_object("stopping")
+      .value("mode", s.mode)
+      .value("steady", s.steady())
+      .value("target_reached", t.accurate)
+      .value("target_error", s.target_error)
+      .value("transient_end_strain", s.transient_end_strain)
+      .value("steady_samples", static_cast<std::int64_t>(t.steady_samples))
+      .value("independent_blocks", static_cast<std::int64_t>(t.independent_blocks));
+  json.begin_object("achieved_error").value("sigma_xy", t.error_sigma_xy).value("pressure", t.error_pressure);
+  json.end_object();
+  json.value("reason", s.steady() ? std::string() : t.reason);
+  if (!s.warning.empty()) json.value("warning", s.warning);
+  json.value("method", "MSER-5 transient end (White 1997), block-averaged relative errors over the steady part");
+  json.end_object();
+}
+}  // namespace
+
 void write_summary_json(const std::string& path, const Scene& scene, const RunReport& r) {
   AtomicFile file(path);
   JsonWriter json(file.stream());
@@ -89,6 +110,7 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
   } else {
     json.value("steady_state_error", r.steady_error);
   }
+  put_stopping(json, r.stopping);
   json.begin_object("box")
       .value("lx", r.box_lengths.x)
       .value("ly", r.box_lengths.y)

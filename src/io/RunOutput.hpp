@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "analysis/Rheology.hpp"
+#include "analysis/SteadyDetection.hpp"
 #include "core/Simulation.hpp"
 #include "core/TimeStep.hpp"
 #include "io/Scene.hpp"
@@ -13,6 +14,21 @@
 namespace rheodem::io {
 
 void write_stress_csv(const std::string& path, const std::vector<core::StressSample>& samples);
+
+/// How the run ended against the steady-state test (analysis/SteadyDetection.hpp): summary.json "stopping".
+struct StoppingReport {
+  std::string mode = "length";  ///< run.until: "length" or "steady"
+  double target_error = 0.03;
+  double transient_end_strain = 0.0;
+  analysis::SteadyVerdict test;
+  std::string warning;  ///< a fixed-length run whose discarded start-up is shorter than the transient
+  /// Steady: a transient end was found, with enough steady samples for an error (and, for run.until = "steady",
+  /// errors at the target).
+  bool steady() const {
+    return test.settled && test.steady_samples >= analysis::SteadyTest{}.min_steady_samples &&
+           (mode != "steady" || test.accurate);
+  }
+};
 
 /// Everything summary.json holds besides the scene.
 struct RunReport {
@@ -48,6 +64,7 @@ struct RunReport {
   std::string kernel;                           ///< which compiled pair-kernel variant ran
   std::optional<analysis::SteadyState> steady;  ///< absent when the run was too short to average
   std::string steady_error;                     ///< why `steady` is absent
+  StoppingReport stopping;
 };
 
 void write_summary_json(const std::string& path, const Scene& scene, const RunReport& report);

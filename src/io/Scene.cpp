@@ -148,6 +148,28 @@ const std::vector<KeySpec>& key_table() {
          if (v.i < 0) out_of_range("must be >= 0");
          s.discard_steps = v.i;
        }},
+      {"run.until", Kind::String, "\"length\"",
+       "\"length\" (run.strain or run.steps) or \"steady\" (stop when steady with errors <= run.target_error)",
+       [](Scene& s, const Value& v) {
+         if (v.s != "length" && v.s != "steady") out_of_range("must be \"length\" or \"steady\"");
+         s.until = v.s;
+       }},
+      {"run.target_error", Kind::Float, "0.03",
+       "run.until = \"steady\": relative standard error of sigma_xy and P to reach, in [1e-4, 0.5]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 1e-4 && v.f <= 0.5)) out_of_range("must lie in [1e-4, 0.5]");
+         s.target_error = v.f;
+       }},
+      {"run.max_strain", Kind::Float, "-", "run.until = \"steady\": strain at which the run stops in any case, in (0, 1e6]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f > 0.0 && v.f <= 1e6)) out_of_range("must lie in (0, 1e6]");
+         s.max_strain = v.f;
+       }},
+      {"run.min_strain", Kind::Float, "1", "run.until = \"steady\": strain before which the run does not stop, in [0, 1e6]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 0.0 && v.f <= 1e6)) out_of_range("must lie in [0, 1e6]");
+         s.min_strain = v.f;
+       }},
       {"run.dt", Kind::Float, "automatic", "time step in t0 = sqrt(rho d^3 / k_n), > 0",
        [](Scene& s, const Value& v) {
          if (!(v.f > 0.0 && v.f <= 1.0)) out_of_range("must lie in (0, 1]");
@@ -310,14 +332,43 @@ toml::value parse_override_value(const std::string& text) {
   }
 }
 
+/// run.until = "steady" replaces the run's length and its discarded start-up with the steady-state test; the keys of
+/// one way must not be given with the other (they would be ignored).
+void check_stopping(Scene& s) {
+  if (!s.stops_when_steady()) {
+    for (const auto& [key, given] : {std::pair{"run.target_error", s.target_error.has_value()},
+                                     std::pair{"run.max_strain", s.max_strain.has_value()},
+                                     std::pair{"run.min_strain", s.min_strain.has_value()}})
+      if (given) throw SceneError(s.source + ": " + key + " needs run.until = \"steady\"");
+    return;
+  }
+  const std::string why = " cannot be given with run.until = \"steady\": the run stops when it is steady and "
+                          "accurate, at the latest at run.max_strain, and the start-up transient is found from the "
+                          "stresses";
+  if (s.strain) throw SceneError(s.source + ": run.strain" + why);
+  if (s.steps) throw SceneError(s.source + ": run.steps" + why);
+  if (s.discard_strain > 0.0) throw SceneError(s.source + ": run.discard_strain" + why);
+  if (s.discard_steps > 0) throw SceneError(s.source + ": run.discard_steps" + why);
+  if (!(s.gammadot_hat > 0.0))
+    throw SceneError(s.source + ": run.until = \"steady\" needs shear.gammadot_hat > 0 (a sheared scene)");
+  if (!s.max_strain) throw SceneError(s.source + ": run.until = \"steady\" needs run.max_strain");
+  if (!s.target_error) s.target_error = 0.03;
+  if (!s.min_strain) s.min_strain = 1.0;
+  if (*s.min_strain >= *s.max_strain)
+    throw SceneError(s.source + ": run.min_strain (" + std::to_string(*s.min_strain) +
+                     ") must be smaller than run.max_strain (" + std::to_string(*s.max_strain) + ")");
+}
+
 /// `strain_given`: box.strain was set in the scene or an override (even to its default).
 void check_consistency(Scene& s, bool strain_given) {
+  check_stopping(s);
   if (s.h_inner >= s.h_outer)
     throw SceneError(s.source + ": fluid.h_inner (" + std::to_string(s.h_inner) +
                      ") must be smaller than fluid.h_outer (" + std::to_string(s.h_outer) + ")");
   if (s.strain && s.steps) throw SceneError(s.source + ": give run.strain or run.steps, not both");
   if (s.gammadot_hat > 0.0) {
-    if (!s.strain && !s.steps) throw SceneError(s.source + ": a sheared scene needs run.strain (or run.steps)");
+    if (!s.strain && !s.steps && !s.stops_when_steady())
+      throw SceneError(s.source + ": a sheared scene needs run.strain (or run.steps, or run.until = \"steady\")");
   } else {
     if (s.strain) throw SceneError(s.source + ": run.strain needs shear.gammadot_hat > 0; use run.steps instead");
     if (!s.steps) throw SceneError(s.source + ": an unsheared scene needs run.steps");
@@ -476,6 +527,10 @@ std::string resolved_scene_toml(const Scene& s, double dt) {
   out << "[run]\n";
   if (s.strain) out << "strain = " << *s.strain << "\n";
   if (s.steps) out << "steps = " << *s.steps << "\n";
+  out << "until = " << quoted(s.until) << "\n";
+  if (s.stops_when_steady())
+    out << "target_error = " << *s.target_error << "\nmax_strain = " << *s.max_strain
+        << "\nmin_strain = " << *s.min_strain << "\n";
   if (s.gammadot_hat > 0.0)
     out << "discard_strain = " << s.discard_strain << "\n";
   else

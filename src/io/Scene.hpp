@@ -52,6 +52,13 @@ struct Scene {
   std::optional<std::int64_t> steps;  ///< or a number of steps
   double discard_strain = 0.0;
   std::int64_t discard_steps = 0;
+  /// run.until: "length" (run.strain / run.steps) or "steady" (stop once steady and accurate, at the latest at
+  /// run.max_strain; analysis/SteadyDetection.hpp).
+  std::string until = "length";
+  std::optional<double> target_error;  ///< relative standard error of σ_xy and P to reach (steady; 0.03)
+  std::optional<double> max_strain;    ///< strain at which a steady-targeted run stops in any case
+  std::optional<double> min_strain;    ///< strain before which it does not stop (steady; 1)
+  bool stops_when_steady() const { return until == "steady"; }
   std::optional<double> dt;  ///< explicit time step; automatic when absent
   double skin = 0.1;
   std::int64_t sample_every = 50;

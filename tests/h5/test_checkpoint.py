@@ -292,10 +292,18 @@ def check_errors(rheodem, scene, work, failures):
     expect_error("overwritten superblock", header, ["header.h5", "not an HDF5 file"])
     expect_error("forbidden --set", good, ["fluid.eta_hat", "cannot change"], ["--set", "fluid.eta_hat=1"])
 
-    # Another run's run.h5 in the --out directory (same particle count): not continued, kept aside.
+    # Continued into another run's directory: refused, and nothing of that run touched.
     other = os.path.join(work, "other-run")
     run(rheodem, 1, [scene, "--out", other, "--set", "run.steps=200", "--set", "particles.seed=9"])
-    r = run(rheodem, 1, ["--restart", good, "--out", other, "--set", "run.steps=400"])
+    before = {name: open(os.path.join(other, name), "rb").read() for name in os.listdir(other)}
+    r = run(rheodem, 1, ["--restart", good, "--out", other, "--set", "run.steps=400"], expect=2)
+    after = {name: open(os.path.join(other, name), "rb").read() for name in os.listdir(other)}
+    if "--overwrite" not in r.stderr or before != after:
+        failures.append(f"--restart --out into another run's directory: not refused untouched ({r.stderr.strip()!r})")
+    # A checkpoint continued in place beside another run's run.h5 (same particle count): that run.h5 is not
+    # continued but kept aside.
+    shutil.copy(good, os.path.join(other, "checkpoint.h5"))
+    r = run(rheodem, 1, ["--restart", os.path.join(other, "checkpoint.h5"), "--set", "run.steps=400"])
     if "belongs to another run" not in r.stderr or not os.path.exists(os.path.join(other, "run.h5.unreadable")):
         failures.append(f"another run's run.h5: not refused and kept aside ({r.stderr.strip()!r})")
     # A damaged run.h5 beside a good checkpoint: kept aside, and the continued run starts a new one.
