@@ -89,3 +89,11 @@ add_test(NAME "h5: write failures on any rank and a full disk end every rank; re
                  ${CMAKE_CURRENT_BINARY_DIR}/work/h5-failures)
 set_tests_properties("h5: write failures on any rank and a full disk end every rank; results are never destroyed"
                      PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# run.until = "steady": the same stopping step on 1, 2 and 3 ranks (deterministic), after SIGKILL and --restart,
+# an unreachable target reported, a tighter target runs longer, a too-short discard warned.
+add_test(NAME "h5: runs that stop when steady and accurate, on 1-3 ranks and across a restart"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_steady_stop.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/h5-steady-stop)
+set_tests_properties("h5: runs that stop when steady and accurate, on 1-3 ranks and across a restart"
+                     PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)

@@ -124,3 +124,17 @@ TEST_CASE("the stopping verdict: the target error, the steady samples and the mi
   v = test_steady(few, test);
   CHECK_FALSE(v.may_stop);
 }
+
+TEST_CASE("block errors count only once they have levelled off with the block length", "[steady]") {
+  using rheodem::analysis::block_error_converged;
+  // Correlation time ~3 samples against blocks up to 1000/16: on the plateau. Correlation time ~400 samples
+  // against blocks of at most 31: the error still grows as the square root of the block, an underestimate.
+  int short_converged = 0, long_converged = 0;
+  for (unsigned seed = 1; seed <= 20; ++seed) {
+    short_converged += block_error_converged(ar1(1000, 0.5, seed));
+    long_converged += block_error_converged(ar1(500, 0.995, seed));
+  }
+  CHECK(short_converged >= 18);
+  CHECK(long_converged == 0);
+  CHECK_FALSE(block_error_converged(ar1(40, 0.5, 1)));  // too few samples for three block lengths
+}

@@ -43,6 +43,18 @@ Truncation mser5(std::span<const double> series) {
   return out;
 }
 
+bool block_error_converged(std::span<const double> series) {
+  // Block lengths 1, 2, 4, ... leaving at least kMinBlocks blocks; K the largest. Below the correlation time the
+  // error grows as √b (a factor 2 over two doublings); on the plateau it stays, within the scatter of the largest
+  // blocks' estimate, ≈ 1/√(2 (kMinBlocks − 1)) ≈ 0.18 of it. Levelled off: e_K ≤ (1 + 2 × 0.18) e_{K−2}.
+  std::vector<double> errors;
+  for (std::size_t block = 1; series.size() / block >= kMinBlocks; block *= 2)
+    errors.push_back(block_standard_error(series, block));
+  if (errors.size() < 3) return false;
+  const double scatter = 1.0 / std::sqrt(2.0 * static_cast<double>(kMinBlocks - 1));
+  return errors.back() <= (1.0 + 2.0 * scatter) * errors[errors.size() - 3];
+}
+
 SteadyVerdict test_steady(const std::vector<core::StressSample>& samples, const SteadyTest& test) {
   SteadyVerdict v;
   std::vector<double> sigma_xy, pressure;
@@ -68,6 +80,7 @@ SteadyVerdict test_steady(const std::vector<core::StressSample>& samples, const 
     v.error_sigma_xy = relative(es);
     v.error_pressure = relative(ep);
     v.independent_blocks = v.steady_samples / std::max(es.block, ep.block);
+    v.errors_converged = block_error_converged(steady_s) && block_error_converged(steady_p);
   } else {
     v.error_sigma_xy = v.error_pressure = std::numeric_limits<double>::infinity();
   }
@@ -79,6 +92,10 @@ SteadyVerdict test_steady(const std::vector<core::StressSample>& samples, const 
   else if (v.steady_samples < test.min_steady_samples)
     v.reason = "only " + std::to_string(v.steady_samples) + " steady samples (at least " +
                std::to_string(test.min_steady_samples) + " are needed for a block-averaged error)";
+  else if (!v.errors_converged)
+    v.reason =
+        "the block-averaged errors still grow with the block length: the stresses are correlated over more "
+        "than a sixteenth of the steady part, so its errors are not yet known";
   else if (!v.accurate)
     v.reason = "relative errors sigma_xy " + percent(v.error_sigma_xy) + ", pressure " + percent(v.error_pressure) +
                " above the target " + percent(test.target_error);

@@ -49,10 +49,13 @@ std::string unusable_directory(const fs::path& dir) {
 }  // namespace
 
 const std::vector<std::string>& run_output_names() {
-  static const std::vector<std::string> names = {
-      "summary.json", "stress.csv",   "final_state.csv", "last_good_state.csv",     "run.h5",
-      "run.xdmf",     "checkpoint.h5", "run.h5.unreadable", "analysis.h5",          "analysis.json",
-      "fabric.csv",   "radial.csv",   "correlation.csv", "stress_contributions.csv"};
+  static const std::vector<std::string> names = {"summary.json",    "stress.csv",
+                                                 "final_state.csv", "last_good_state.csv",
+                                                 "run.h5",          "run.xdmf",
+                                                 "checkpoint.h5",   "run.h5.unreadable",
+                                                 "analysis.h5",     "analysis.json",
+                                                 "fabric.csv",      "radial.csv",
+                                                 "correlation.csv", "stress_contributions.csv"};
   return names;
 }
 

@@ -18,9 +18,9 @@ const std::vector<std::string>& run_output_names();
 
 struct OutputPlan {
   std::string dir;
-  bool overwrite = false;           ///< --overwrite: replace the results of an earlier run
+  bool overwrite = false;            ///< --overwrite: replace the results of an earlier run
   std::string continued_checkpoint;  ///< --restart CHECKPOINT ("" for a new run)
-  std::vector<std::string> inputs;  ///< files the run reads (scene, initial.file, checkpoint)
+  std::vector<std::string> inputs;   ///< files the run reads (scene, initial.file, checkpoint)
 
   /// Continuing a run in the directory its checkpoint is in: its run.h5 and checkpoint.h5 are kept and extended.
   bool continues_in_place() const;

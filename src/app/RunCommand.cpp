@@ -216,8 +216,8 @@ class SteadyStop {
     r.transient_end_strain = r.test.transient_end_strain;
     if (!enabled_ && r.test.settled && scene.gammadot_hat > 0.0 && r.transient_end_strain > scene.discard_strain)
       r.warning = "the averages include part of the start-up transient: MSER-5 finds it ends at strain " +
-                  std::to_string(r.transient_end_strain) + ", after run.discard_strain = " +
-                  std::to_string(scene.discard_strain);
+                  std::to_string(r.transient_end_strain) +
+                  ", after run.discard_strain = " + std::to_string(scene.discard_strain);
     return r;
   }
 
@@ -231,9 +231,10 @@ class SteadyStop {
 void print_stopping(const io::StoppingReport& s, double strain) {
   const analysis::SteadyVerdict& t = s.test;
   if (s.steady()) {
-    std::printf("rheodem: steady from strain %.3g (MSER-5): relative errors sigma_xy %.2g%%, P %.2g%% over %zu "
-                "independent blocks",
-                s.transient_end_strain, 100.0 * t.error_sigma_xy, 100.0 * t.error_pressure, t.independent_blocks);
+    std::printf(
+        "rheodem: steady from strain %.3g (MSER-5): relative errors sigma_xy %.2g%%, P %.2g%% over %zu "
+        "independent blocks",
+        s.transient_end_strain, 100.0 * t.error_sigma_xy, 100.0 * t.error_pressure, t.independent_blocks);
     if (s.mode == "steady") std::printf(", target %.2g%% reached at strain %.4g", 100.0 * s.target_error, strain);
     std::printf("\n");
   } else {
@@ -499,9 +500,8 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
                   : resuming            ? "from the checkpoint"
                                         : limits.limited_by + " limit")
               << "), " << (scene.stops_when_steady() ? "until steady (at most " : "") << n_steps << " steps"
-              << (scene.stops_when_steady() ? ")" : "") << ", kernel " << kernel_name(params)
-              << "\nrheodem: output in " << out_dir
-              << std::endl;
+              << (scene.stops_when_steady() ? ")" : "") << ", kernel " << kernel_name(params) << "\nrheodem: output in "
+              << out_dir << std::endl;
     if (resuming) std::cout << "rheodem: continuing from " << options.restart << " at step " << first_step << std::endl;
   }
 
@@ -576,8 +576,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
     }
     // The first failure is the one to report; one met while saving what was good only adds to it.
     if (!salvage_failure.empty())
-      throw std::runtime_error(std::string(e.what()) + "; then saving the last good state failed: " +
-                               salvage_failure);
+      throw std::runtime_error(std::string(e.what()) + "; then saving the last good state failed: " + salvage_failure);
     throw;
   }
   const double wall = std::chrono::duration<double>(Clock::now() - start).count();

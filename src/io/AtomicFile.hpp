@@ -2,8 +2,8 @@
 // If commit() is never reached (an exception), the temporary file is removed and <path> is untouched.
 #pragma once
 
-#include <cstdio>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>

@@ -10,9 +10,9 @@
 
 #include <array>
 #include <cstdint>
+#include <exception>
 #include <span>
 #include <stdexcept>
-#include <exception>
 #include <string>
 #include <vector>
 

@@ -160,12 +160,14 @@ const std::vector<KeySpec>& key_table() {
          if (!(v.f >= 1e-4 && v.f <= 0.5)) out_of_range("must lie in [1e-4, 0.5]");
          s.target_error = v.f;
        }},
-      {"run.max_strain", Kind::Float, "-", "run.until = \"steady\": strain at which the run stops in any case, in (0, 1e6]",
+      {"run.max_strain", Kind::Float, "-",
+       "run.until = \"steady\": strain at which the run stops in any case, in (0, 1e6]",
        [](Scene& s, const Value& v) {
          if (!(v.f > 0.0 && v.f <= 1e6)) out_of_range("must lie in (0, 1e6]");
          s.max_strain = v.f;
        }},
-      {"run.min_strain", Kind::Float, "1", "run.until = \"steady\": strain before which the run does not stop, in [0, 1e6]",
+      {"run.min_strain", Kind::Float, "1",
+       "run.until = \"steady\": strain before which the run does not stop, in [0, 1e6]",
        [](Scene& s, const Value& v) {
          if (!(v.f >= 0.0 && v.f <= 1e6)) out_of_range("must lie in [0, 1e6]");
          s.min_strain = v.f;
@@ -336,15 +338,16 @@ toml::value parse_override_value(const std::string& text) {
 /// one way must not be given with the other (they would be ignored).
 void check_stopping(Scene& s) {
   if (!s.stops_when_steady()) {
-    for (const auto& [key, given] : {std::pair{"run.target_error", s.target_error.has_value()},
-                                     std::pair{"run.max_strain", s.max_strain.has_value()},
-                                     std::pair{"run.min_strain", s.min_strain.has_value()}})
+    for (const auto& [key, given] :
+         {std::pair{"run.target_error", s.target_error.has_value()},
+          std::pair{"run.max_strain", s.max_strain.has_value()}, std::pair{"run.min_strain", s.min_strain.has_value()}})
       if (given) throw SceneError(s.source + ": " + key + " needs run.until = \"steady\"");
     return;
   }
-  const std::string why = " cannot be given with run.until = \"steady\": the run stops when it is steady and "
-                          "accurate, at the latest at run.max_strain, and the start-up transient is found from the "
-                          "stresses";
+  const std::string why =
+      " cannot be given with run.until = \"steady\": the run stops when it is steady and "
+      "accurate, at the latest at run.max_strain, and the start-up transient is found from the "
+      "stresses";
   if (s.strain) throw SceneError(s.source + ": run.strain" + why);
   if (s.steps) throw SceneError(s.source + ": run.steps" + why);
   if (s.discard_strain > 0.0) throw SceneError(s.source + ": run.discard_strain" + why);
