@@ -63,6 +63,7 @@ add_library(rheodem_analysis STATIC
   src/analysis/BlockAverage.cpp
   src/analysis/Rheology.cpp
   src/analysis/Microstructure.cpp
+  src/analysis/ConstitutiveModel.cpp
   src/analysis/Regime.cpp)
 target_link_libraries(rheodem_analysis PUBLIC rheodem::core PRIVATE rheodem_warnings Eigen3::Eigen)
 add_library(rheodem::analysis ALIAS rheodem_analysis)
@@ -75,14 +76,17 @@ add_library(rheodem_io STATIC
   src/io/Hdf5.cpp
   src/io/RunFile.cpp
   src/io/Checkpoint.cpp
-  src/io/Xdmf.cpp)
+  src/io/Xdmf.cpp
+  src/io/JsonReader.cpp
+  src/io/ModelParamsFile.cpp)
 # hdf5.h includes mpi.h, which the HDF5 target does not carry: always together with MPI::MPI_CXX.
 target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::comm rheodem::analysis MPI::MPI_CXX HDF5::HDF5
                                  PRIVATE rheodem_warnings toml11::toml11)
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)
 
-add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp)
+add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp
+                       src/app/ModelCommand.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
 # The analyze command runs scripts/plot_analysis.py from the source tree.

@@ -12,7 +12,8 @@ add_executable(rheodem_unit_tests
   test_scene.cpp
   test_lammps_data.cpp
   test_block_average.cpp
-  test_microstructure.cpp)
+  test_microstructure.cpp
+  test_model.cpp)
 target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 Eigen3::Eigen rheodem_warnings)
 target_compile_definitions(rheodem_unit_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(rheodem_unit_tests TEST_PREFIX "unit: " PROPERTIES LABELS unit)

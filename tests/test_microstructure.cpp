@@ -285,7 +285,7 @@ TEST_CASE("the flow regime follows the model's dominant pressure term", "[analys
   CHECK(analysis::classify_regime(0.62, 1e-5, 2.15e-3).name == "quasistatic");
   CHECK(analysis::classify_regime(0.62, 0.3, 5e-5).name == "intermediate");  // soft, small eta
   CHECK(analysis::classify_regime(0.62, 0.3, 1e-2).name == "soft viscous");  // soft, large eta
-  const auto p = analysis::model_pressure(0.5, 1e-4, 2.15e-3);
+  const auto p = analysis::model_pressure({0.5, 1e-4, 2.15e-3}, {});
   CHECK(p.total == Approx(1.0 / (1.0 / p.hard() + 1.0 / p.soft())));
   CHECK(analysis::classify_regime(0.50, 1e-4, 2.15e-3).rule.find("St") != std::string::npos);
 }

@@ -578,7 +578,7 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
       if (contact_share) write_mean(json, "contact_fraction", *contact_share);
       if (fluid_share) write_mean(json, "fluid_fraction", *fluid_share);
       json.end_object();
-      const analysis::ModelPressure model = analysis::model_pressure(info.phi, gammadot, eta);
+      const analysis::ModelPressure model = analysis::model_pressure({info.phi, gammadot, eta}, {});
       json.begin_object("regime").value("name", regime.name).value("rule", regime.rule);
       json.value("model_pressure", model.total).end_object();
       json.end_object();

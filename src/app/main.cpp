@@ -1,12 +1,14 @@
 // rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`,
 // `rheodem run --restart DIR/checkpoint.h5 [--set ...]`, `rheodem keys`,
 // `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`, `rheodem analyze RUN.h5 [--from-strain S] [--out
-// DIR]`.
+// DIR]`, `rheodem model --phi LIST --gammadot-hat LIST [--eta-hat LIST] | --table FILE.csv [--params FILE] [--out
+// CSV]`.
 #include <CLI/CLI.hpp>
 #include <iostream>
 
 #include "app/AnalyzeCommand.hpp"
 #include "app/ExportCommand.hpp"
+#include "app/ModelCommand.hpp"
 #include "app/RunCommand.hpp"
 #include "comm/MpiContext.hpp"
 #include "core/Simulation.hpp"
@@ -43,6 +45,8 @@ int main(int argc, char** argv) {
   analyze_cmd->add_option("--cell", analyze.cell, "cell of the velocity-correlation grid, in d (0.5)");
   analyze_cmd->add_option("--bin", analyze.bin, "bin width of c(r), in d (0.5)");
   analyze_cmd->add_flag("!--no-plots", analyze.plots, "do not run scripts/plot_analysis.py");
+  rheodem::app::ModelOptions model;
+  rheodem::app::add_model_subcommand(cli, model);
 
   int code = 0;
   try {
@@ -52,6 +56,8 @@ int main(int argc, char** argv) {
     } else if (cli.got_subcommand("analyze")) {
       if (from_option->count() > 0) analyze.from_strain = from_strain;
       code = rheodem::app::analyze_command(analyze, mpi);
+    } else if (cli.got_subcommand("model")) {
+      code = rheodem::app::model_command(model, mpi.rank() == 0);
     } else if (cli.got_subcommand("export")) {
       code = rheodem::app::export_command(exported, mpi);
     } else {
