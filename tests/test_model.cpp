@@ -51,9 +51,10 @@ TEST_CASE("model, viscous: the default scene phi = 0.50, gammadot = 5e-4, eta = 
   CHECK(m.sigma_xy == Approx(4.45363e-6).epsilon(kRel));
   CHECK(m.eta_s == Approx(4.14291).epsilon(kRel));
   CHECK(m.regime.name == "viscous");
-  // CM6: P_fluid = (P_soft · P_hard_fluid + P_hard · P_soft_fluid)/(P_hard + P_soft)
-  //            = (2.21430e-3 · 2.97578e-6 + 3.70242e-6 · 5.9125e-7)/2.21800e-3 = 2.97180e-6
-  CHECK(m.pressure.fluid == Approx(2.97180e-6).epsilon(kRel));
+  // CM6: u_hard = (P_soft/(P_hard + P_soft))² = (2.21430e-3/2.21800e-3)² = 0.996664, u_soft = (3.70242e-6/
+  // 2.21800e-3)² = 2.78643e-6; P_fluid = 0.996664 · 2.97578e-6 + 2.78643e-6 · 5.9125e-7 = 2.96585e-6
+  CHECK(m.pressure.fluid == Approx(2.96585e-6).epsilon(kRel));
+  CHECK(m.pressure.contact() == Approx(0.996664 * 7.26644e-7 + 2.78643e-6 * 2.21371e-3).epsilon(kRel));
 }
 
 TEST_CASE("model, inertial: phi = 0.50, gammadot = 1e-3, eta = 1e-5 (St = 100)", "[model]") {
@@ -118,6 +119,9 @@ TEST_CASE("model, soft branch below phi_c: phi = 0.50, gammadot = 0.5, eta = 1e-
   CHECK(m.k == Approx(1.17800).epsilon(kRel));
   CHECK(m.mu == Approx(2.27143).epsilon(kRel));
   CHECK(m.regime.name == "soft viscous");
+  // CM6: u_hard = (0.0702786/0.798306)² = 7.75009e-3, u_soft = (0.728028/0.798306)² = 0.831681;
+  // P_fluid = 7.75009e-3 · 1.38408e-3 + 0.831681 · 2.75e-4 = 2.39439e-4
+  CHECK(m.pressure.fluid == Approx(2.39439e-4).epsilon(kRel));
 }
 
 TEST_CASE("model: the blending limits of Eq. 6", "[model]") {

@@ -89,13 +89,14 @@ ModelPressure model_pressure(const StatePoint& point, const ModelParams& params)
     // CM2, Eq. 4a: Bagnold contact term ∝ γ̂̇² and viscous fluid term ∝ η̂_f γ̂̇, both diverging at φ_c.
     p.hard_contact = params.alpha_c_hard * std::pow(dphi, params.beta_c_hard) * rate * rate;
     p.hard_fluid = params.alpha_f_hard * eta * std::pow(dphi, params.beta_f_hard) * rate;
-    // CM3, Eq. 6 (φ < φ_c): the harmonic blend, the smaller branch sets P̂. CM6: written as
-    // P̂ = w_hard P̂_hard + w_soft P̂_soft with w_hard = P̂_soft/(P̂_hard + P̂_soft), w_soft = P̂_hard/(P̂_hard + P̂_soft),
-    // each branch's fluid term carries its share of the fluid part.
+    // CM3, Eq. 6 (φ < φ_c): the harmonic blend, the smaller branch sets P̂. CM6: P̂ is homogeneous of degree 1 in
+    // the four terms, so (Euler) P̂ = u_hard P̂_hard + u_soft P̂_soft with u_hard = (P̂_soft/(P̂_hard + P̂_soft))² and
+    // u_soft = (P̂_hard/(P̂_hard + P̂_soft))² = ∂P̂/∂P̂_branch; each term carries its branch's weight.
     const double sum = p.hard() + p.soft();
     if (sum > 0.0) {
+      const double u_hard = (p.soft() / sum) * (p.soft() / sum), u_soft = (p.hard() / sum) * (p.hard() / sum);
       p.total = p.hard() * p.soft() / sum;
-      p.fluid = (p.soft() * p.hard_fluid + p.hard() * p.soft_fluid) / sum;
+      p.fluid = u_hard * p.hard_fluid + u_soft * p.soft_fluid;
     }
   } else {
     // CM2, Eq. 4b and CM3, Eq. 6 (φ ≥ φ_c): the rate-independent quasistatic term plus the soft branch.
