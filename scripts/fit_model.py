@@ -181,22 +181,28 @@ def fit_pressure(data, start, min_points, notes):
     """The pressure model: free terms by regime, phi_c bracket search, re-classified until the free set holds."""
     params = dict(start)
     brackets = phi_brackets(data)
+    free, res, bracket = None, None, None
     for _ in range(4):
-        free, status, regime = free_parameters(data, params, min_points)
+        free_now, status, regime = free_parameters(data, params, min_points)
+        if free_now == free:
+            break
+        free = free_now
         if not free:
-            return {"free": [], "status": status, "params": params, "regime": regime, "res": None}
+            return {"free": [], "status": status, "params": dict(start), "regime": regime, "res": None,
+                    "bracket": None, "stderr": {}, "chi2": None, "dof": None, "chi2_reduced": None,
+                    "error_scale": None, "residual_counts": residual_counts(data)}
         res, bracket = best_fit(data, free, start, brackets)
         params = unpack(res.x, free, start)
-        new_free, _, _ = free_parameters(data, params, min_points)
-        if new_free == free:
-            break
-    free, status, regime = free_parameters(data, params, min_points)
+    else:
+        notes.append("the regimes of the points did not settle in 4 refits; the last fit is kept")
+    for term, (names, _) in TERMS.items():  # the fitted set decides, whatever the last classification says
+        if names[0] not in free and status[term]["status"] == "fitted":
+            status[term]["status"] = "not fitted: its regime gained points only in the last classification"
     m = res.fun.size
     cov, chi2, red, scale = covariance(res, m - len(free))
     out = {"free": free, "status": status, "params": params, "regime": regime, "res": res, "bracket": bracket,
            "cov": cov, "chi2": chi2, "dof": m - len(free), "chi2_reduced": red, "error_scale": scale,
-           "residual_counts": {"pressure": int(np.count_nonzero(data.P_rows)),
-                               "pressure_fluid": int(np.count_nonzero(data.Pf_rows))}}
+           "residual_counts": residual_counts(data)}
     out["stderr"] = parameter_errors(params, free, cov)
     if bracket is not None:
         width = bracket[1] - bracket[0]
@@ -204,6 +210,10 @@ def fit_pressure(data, start, min_points, notes):
             notes.append(f"phi_c = {params['phi_c']:.5g} sits at the edge of the gap {bracket} between the data's "
                          "volume fractions: its error is a lower bound")
     return out
+
+
+def residual_counts(data):
+    return {"pressure": int(np.count_nonzero(data.P_rows)), "pressure_fluid": int(np.count_nonzero(data.Pf_rows))}
 
 
 def parameter_errors(params, free, cov):
@@ -561,7 +571,8 @@ def markdown(result):
     pf = result["pressure"]
     if pf.get("chi2") is not None:
         lines += ["", f"Pressure fit: chi² = {fmt(pf['chi2'])} for {pf['dof']} degrees of freedom (reduced "
-                      f"{fmt(pf['chi2_reduced'])}; covariance errors scaled by {fmt(pf['error_scale'])}); "
+                      f"{fmt(pf['chi2_reduced'])}; covariance errors multiplied by "
+                      f"{fmt(math.sqrt(pf['error_scale']))}, the square root of max(1, reduced chi²)); "
                       f"phi_c searched in the gap {pf.get('bracket')}."]
     lines += ["", "| quantity | reference | value | ± | status |", "|---|---|---|---|---|"]
     for q, ref, v, e, s in derived_rows(result):

@@ -6,7 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(g++ cmake make pkg-config libopenmpi-dev openmpi-bin libeigen3-dev libhdf5-openmpi-dev hdf5-tools
-          libmetis-dev catch2 libcli11-dev libtoml11-dev python3-h5py python3-matplotlib python3-numpy clang-format
+          libmetis-dev catch2 libcli11-dev libtoml11-dev python3-h5py python3-matplotlib python3-numpy python3-scipy
+          clang-format
           lammps)
 missing=()
 for p in "${packages[@]}"; do

@@ -81,3 +81,28 @@ add_test(NAME "analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with r
                  ${CMAKE_CURRENT_BINARY_DIR}/work/analyze)
 set_tests_properties("analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with run.h5, error cases"
                      PROPERTIES LABELS "analysis;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# `rheodem model` (docs/model.md CM1-CM8): value lists and ranges, --table, --params (TOML, JSON) and flag
+# overrides, the CSV columns of CM8, agreement with scripts/regime_model.py, bad input (exit 2, one message).
+add_test(NAME "analysis: rheodem model lists, ranges, tables, parameter files and bad input"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/analysis/test_model_command.py $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR}/docs/model.md ${CMAKE_CURRENT_BINARY_DIR}/work/model-command)
+set_tests_properties("analysis: rheodem model lists, ranges, tables, parameter files and bad input"
+                     PROPERTIES LABELS analysis TIMEOUT 300)
+
+# scripts/fit_model.py on synthetic flow curves from `rheodem model` with known parameters and noise: parameters and
+# phi_c recovered within 3 sigma, unsteady rows left out, regimes short of points "not fitted", malformed tables.
+add_test(NAME "analysis: fit_model.py recovers known model parameters from synthetic flow curves"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/analysis/test_fit_model.py $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR}/scripts/fit_model.py ${CMAKE_CURRENT_BINARY_DIR}/work/fit-model)
+set_tests_properties("analysis: fit_model.py recovers known model parameters from synthetic flow curves"
+                     PROPERTIES LABELS analysis TIMEOUT 600)
+
+# scripts/plot_regimes.py (the paper's Figs. 2, 3, 5-8 with the model's lines) on a synthetic flow curve: valid,
+# non-blank PNGs, analysis.json input, figures skipped for missing columns, malformed input (exit 2).
+add_test(NAME "analysis: plot_regimes.py draws the paper's figures from a flow-curve table"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/analysis/test_plot_regimes.py $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR}/scripts/plot_regimes.py ${PROJECT_SOURCE_DIR}/scripts/fit_model.py
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/plot-regimes)
+set_tests_properties("analysis: plot_regimes.py draws the paper's figures from a flow-curve table"
+                     PROPERTIES LABELS analysis TIMEOUT 600)

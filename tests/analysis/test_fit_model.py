@@ -1,0 +1,325 @@
+#!/usr/bin/python3
+"""scripts/fit_model.py against synthetic flow curves made by `rheodem model` from known parameters.
+
+  /usr/bin/python3 tests/analysis/test_fit_model.py RHEODEM FIT_MODEL_PY WORKDIR
+
+  0. C++ and Python agree: `rheodem model` and scripts/regime_model.py give the same P, P_fluid, sigma, mu, K,
+     eta_s (relative 1e-12) and regimes on the whole grid;
+  1. recovery: 546 state points (13 phi x 3 eta_hat x 14 rates) from parameters unlike Table 1, 2% multiplicative
+     noise: every pressure parameter, phi_c and mu(K) parameter within 3 sigma (covariance) of the truth, the
+     bootstrap error within a factor 3 of the covariance one, Table 1 itself rejected by the same 3-sigma check;
+     phi_c by the plateau, the pressure divergence and xi within 3 sigma; the divergence exponents within
+     max(3 sigma, 0.05) of the true betas; the rate exponents of the viscous, inertial and quasistatic regimes near
+     1, 2 and 0; model_fit.json read back by `rheodem model --params` gives the refit model;
+  2. phi_c in another gap (0.575, between 0.57 and 0.58 while Table 1 starts in (0.58, 0.59)): found within 3 sigma;
+  3. unsteady rows (steady_realisations = 0, pressures x 10) are left out and counted: same fit as without them;
+  4. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
+     and still exits 0 with a readable model_fit.json;
+  5. malformed tables (missing column, text in a number column, extra field, empty file, repeated column, only
+     unsteady rows): exit 2, one line 'fit_model.py: error: ...' naming the file, no traceback, nothing written.
+Prints the recovered-vs-true table. Exit status 1 with a list of failures otherwise.
+"""
+import csv
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+sys.path.insert(0, os.path.join(HERE, "..", "..", "scripts"))
+import regime_model as rm  # noqa: E402
+import synthetic_flow_curve as syn  # noqa: E402
+
+PYTHON = "/usr/bin/python3"
+TRUE = dict(rm.TABLE1)
+TRUE.update(phi_c=0.5835, alpha_c_hard=0.03, beta_c_hard=-1.8, alpha_f_hard=0.05, beta_f_hard=-2.2, alpha_qs=0.3,
+            beta_qs=0.7, alpha_c_soft=0.12, beta_c_soft=0.05, alpha_f_soft=0.4, beta_f_soft=0.1,
+            mu_1=0.35, mu_a=1.0, mu_b=0.7, alpha_k=0.4)
+NOISE = 0.02
+
+failures = []
+
+
+def fail(msg):
+    failures.append(msg)
+    print("FAIL: " + msg)
+
+
+def fit(table, out, *extra, bootstrap=30):
+    return subprocess.run([PYTHON, SCRIPT, table, "--out", out, "--bootstrap", str(bootstrap), "--quiet", *extra],
+                          capture_output=True, text=True, timeout=600)
+
+
+def load_fit(out):
+    with open(os.path.join(out, "model_fit.json")) as f:
+        return json.load(f)
+
+
+def check_ok(r, what):
+    if r.returncode != 0:
+        fail(f"{what}: exit {r.returncode}\nstdout:\n{r.stdout}\nstderr:\n{r.stderr}")
+        return False
+    return True
+
+
+def within(value, truth, err, k=3.0):
+    return value is not None and err is not None and err > 0 and abs(value - truth) <= k * err
+
+
+# ------------------------------------------------------------------------------------------------------ cases
+def case_cpp_python_agree():
+    rows = syn.model_rows(RHEODEM, WORK, "agree", TRUE)
+    col = lambda c: np.array([float(r[c]) for r in rows])  # noqa: E731
+    m = rm.predict(col("phi"), col("gammadot_hat"), col("eta_hat"), TRUE)
+    for cpp, py in (("P_hat", "P"), ("P_hat_fluid", "P_fluid"), ("sigma_xy_hat", "sigma_xy"), ("mu", "mu"),
+                    ("K", "K"), ("eta_s", "eta_s"), ("I_V", "I_V"), ("I_I", "I_I"), ("P_QS", "quasistatic"),
+                    ("P_hard_fluid", "hard_fluid"), ("P_soft_contact", "soft_contact")):
+        a, b = col(cpp), m[py]
+        diff = np.max(np.abs(a - b) / np.maximum(np.abs(a), 1e-300))
+        if not diff < 1e-12:
+            fail(f"C++ and Python differ in {cpp}: max relative difference {diff:.3g}")
+    regimes = [r["regime"] for r in rows]
+    if regimes != list(m["regime"]):
+        bad = sum(a != b for a, b in zip(regimes, m["regime"]))
+        fail(f"C++ and Python regimes differ at {bad} points")
+    if set(regimes) != set(rm.REGIMES):
+        fail(f"the synthetic grid should visit all five regimes, has {sorted(set(regimes))}")
+    return rows
+
+
+def write_table(name, params, noise=NOISE, seed=1):
+    rows = syn.model_rows(RHEODEM, WORK, name, params)
+    path = os.path.join(WORK, name + "_flow_curve.csv")
+    syn.flow_curve(rows, path, noise, seed, params["phi_c"])
+    return path
+
+
+def check_recovery(doc, truth, what):
+    """Every fitted parameter within 3 sigma; returns the table rows for printing."""
+    table = []
+    for name, entry in doc["fit"].items():
+        if name == "eta_hat_fc":
+            continue
+        v, e, b = entry["value"], entry["stderr"], entry["bootstrap_stderr"]
+        table.append((name, truth[name], rm.TABLE1[name], v, e, b, entry["status"]))
+        if entry["status"] != "fitted":
+            fail(f"{what}: {name} not fitted: {entry['status']}")
+            continue
+        if not within(v, truth[name], e):
+            fail(f"{what}: {name} = {v} ± {e}, truth {truth[name]} ({abs(v - truth[name]) / e:.1f} sigma)")
+        if b is None or not (e / 3 <= b <= 3 * e):
+            fail(f"{what}: {name}: bootstrap error {b} and covariance error {e} disagree by more than 3x")
+    return table
+
+
+def case_recovery():
+    table = write_table("recovery", TRUE)
+    out = os.path.join(WORK, "recovery_fit")
+    r = fit(table, out)
+    if not check_ok(r, "recovery"):
+        return
+    doc = load_fit(out)
+    rows = check_recovery(doc, TRUE, "recovery")
+    # The check discriminates: Table 1 is many sigma from the truth for most parameters.
+    rejected = sum(not within(rm.TABLE1[n], TRUE[n], doc["fit"][n]["stderr"]) for n, *_ in rows
+                   if TRUE[n] != rm.TABLE1[n])
+    if rejected < 10:
+        fail(f"recovery: only {rejected} Table 1 values rejected by the 3-sigma check; it does not discriminate")
+    routes = doc["phi_c_routes"]
+    for route in ("plateau", "pressure_divergence", "xi"):
+        e = routes[route]
+        if e["status"] != "fitted" or not within(e["value"], TRUE["phi_c"], e["stderr"]):
+            fail(f"recovery: phi_c from {route}: {e}")
+    for name, e in doc["divergence"].items():
+        beta = TRUE[e["estimates"]]
+        tol = max(3 * (e.get("stderr") or 0), 0.05)
+        if e["status"] != "fitted" or abs(e["exponent"] - beta) > tol:
+            fail(f"recovery: divergence exponent {name}: {e.get('exponent')} ± {e.get('stderr')}, true {beta}")
+    # Within a regime the model itself bends sigma away from the pure power (mu(K) varies, neighbouring branches
+    # leak in), so these are checked loosely: the exponents the paper names, to 0.2.
+    for name, expected in (("viscous", 1.0), ("inertial", 2.0), ("quasistatic", 0.0)):
+        e = doc["rate_exponents"][name]
+        if e["status"] != "fitted" or abs(e["exponent"] - expected) > 0.2:
+            fail(f"recovery: rate exponent {name}: {e}")
+    if doc["excluded_unsteady"] != 0 or doc["rows"] != 546:
+        fail(f"recovery: rows {doc['rows']}, unsteady {doc['excluded_unsteady']}: expected 546 and 0")
+    check_params_readable(out, doc, "recovery")
+    print_table(rows, doc)
+
+
+def check_params_readable(out, doc, what):
+    """`rheodem model --params model_fit.json` evaluates the refit model."""
+    csv_out = os.path.join(out, "check.csv")
+    r = subprocess.run([RHEODEM, "model", "--params", os.path.join(out, "model_fit.json"), "--phi", "0.5,0.62",
+                        "--gammadot-hat", "5e-4", "--out", csv_out, "--quiet"], capture_output=True, text=True)
+    if r.returncode != 0:
+        fail(f"{what}: rheodem model --params model_fit.json: exit {r.returncode}: {r.stderr}")
+        return
+    with open(csv_out, newline="") as f:
+        rows = list(csv.DictReader(f))
+    params = rm.params_with(doc["parameters"])
+    m = rm.predict(np.array([0.5, 0.62]), 5e-4, 2.15e-3, params)
+    for row, P in zip(rows, m["P"]):
+        if abs(float(row["P_hat"]) - P) > 1e-12 * P:
+            fail(f"{what}: rheodem model with the fit's parameters gives P = {row['P_hat']}, Python {P}")
+    os.unlink(csv_out)
+
+
+def print_table(rows, doc):
+    print(f"\nrecovered vs true ({doc['rows']} points, {NOISE:.0%} noise; error = covariance, bootstrap):")
+    print(f"| parameter | true | Table 1 (start) | fit | ± cov | ± boot | |fit−true|/σ |")
+    print("|---|---|---|---|---|---|---|")
+    for name, truth, t1, v, e, b, _ in rows:
+        print(f"| {name} | {truth:.4g} | {t1:.4g} | {v:.5g} | {e:.2g} | {b:.2g} | {abs(v - truth) / e:.2f} |")
+    for route, e in doc["phi_c_routes"].items():
+        if e.get("value") is not None:
+            print(f"| phi_c ({route}) | {TRUE['phi_c']} | | {e['value']:.5g} | {e['stderr']:.2g} | | "
+                  f"{abs(e['value'] - TRUE['phi_c']) / e['stderr']:.2f} |")
+    for name, e in doc["divergence"].items():
+        print(f"| divergence exponent {name} | {TRUE[e['estimates']]} | | {e['exponent']:.4g} | {e['stderr']:.2g} "
+              f"| | |")
+    for name, e in doc["rate_exponents"].items():
+        if e["status"] == "fitted":
+            print(f"| sigma_xy rate exponent {name} | (paper {e['expected']}) | | {e['exponent']:.4g} | "
+                  f"{e['stderr']:.2g} | | |")
+    print()
+
+
+def case_other_gap():
+    truth = dict(TRUE, phi_c=0.575)
+    table = write_table("gap", truth, seed=2)
+    out = os.path.join(WORK, "gap_fit")
+    r = fit(table, out, bootstrap=5)
+    if not check_ok(r, "other gap"):
+        return
+    doc = load_fit(out)
+    e = doc["fit"]["phi_c"]
+    if not within(e["value"], 0.575, e["stderr"]):
+        fail(f"other gap: phi_c = {e['value']} ± {e['stderr']}, truth 0.575")
+    if doc["pressure_fit"]["bracket"] != [0.57, 0.58]:
+        fail(f"other gap: phi_c searched in {doc['pressure_fit']['bracket']}, expected [0.57, 0.58]")
+
+
+def case_unsteady():
+    table = os.path.join(WORK, "recovery_flow_curve.csv")
+    with open(table, newline="") as f:
+        rows = list(csv.reader(f))
+    header = rows[0]
+    k_p, k_s = header.index("pressure"), header.index("steady_realisations")
+    bad = []
+    for row in rows[1:31]:
+        b = list(row)
+        b[k_p] = repr(10 * float(b[k_p]))
+        b[k_s] = "0"
+        bad.append(b)
+    path = os.path.join(WORK, "unsteady_flow_curve.csv")
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows([header] + rows[1:] + bad)
+    out_a, out_b = os.path.join(WORK, "unsteady_fit"), os.path.join(WORK, "steady_fit")
+    ra, rb = fit(path, out_a, bootstrap=0), fit(table, out_b, bootstrap=0)
+    if not (check_ok(ra, "unsteady") and check_ok(rb, "unsteady (reference)")):
+        return
+    a, b = load_fit(out_a), load_fit(out_b)
+    if a["excluded_unsteady"] != 30 or a["rows"] != 576:
+        fail(f"unsteady: rows {a['rows']}, excluded {a['excluded_unsteady']}; expected 576 and 30")
+    for name, v in b["parameters"].items():
+        if abs(a["parameters"][name] - v) > 1e-9 * max(1.0, abs(v)):
+            fail(f"unsteady: {name} = {a['parameters'][name]} with the unsteady rows, {v} without")
+
+
+def case_too_few():
+    rows = [r for r in csv.DictReader(open(os.path.join(WORK, "recovery_flow_curve.csv"), newline=""))]
+    keep = [r for r in rows if r["regime"] == "viscous"] + [r for r in rows if r["regime"] == "inertial"][:2]
+    path = os.path.join(WORK, "few_flow_curve.csv")
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(keep)
+    out = os.path.join(WORK, "few_fit")
+    r = fit(path, out, bootstrap=5)
+    if check_ok(r, "too few"):
+        doc = load_fit(out)
+        for name in ("alpha_c_hard", "beta_c_hard", "alpha_qs", "beta_qs"):
+            e = doc["fit"][name]
+            if not e["status"].startswith("not fitted") or doc["parameters"][name] != rm.TABLE1[name]:
+                fail(f"too few: {name} should be 'not fitted' at its Table 1 value: {e}")
+        if doc["fit"]["alpha_f_hard"]["status"] != "fitted":
+            fail(f"too few: the viscous term should still be fitted: {doc['fit']['alpha_f_hard']}")
+        check_params_readable(out, doc, "too few")
+    tiny = os.path.join(WORK, "tiny_flow_curve.csv")
+    with open(tiny, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows[:3])
+    out = os.path.join(WORK, "tiny_fit")
+    r = fit(tiny, out, bootstrap=5)
+    if check_ok(r, "3 rows"):
+        doc = load_fit(out)
+        fitted = [n for n, e in doc["fit"].items() if e["status"] == "fitted"]
+        if fitted:
+            fail(f"3 rows: nothing should be fitted, got {fitted}")
+        if doc["parameters"] != rm.TABLE1:
+            fail("3 rows: the parameters should be Table 1's")
+
+
+def case_malformed():
+    good = os.path.join(WORK, "recovery_flow_curve.csv")
+    with open(good) as f:
+        lines = f.read().splitlines()
+    header = lines[0].split(",")
+
+    def variant(name, text):
+        path = os.path.join(WORK, name + ".csv")
+        with open(path, "w") as f:
+            f.write(text)
+        return path
+
+    k = header.index("pressure")
+    text_row = lines[1].split(",")
+    text_row[k] = "abc"
+    unsteady = [lines[0]] + [line.replace(",20,20,", ",20,0,", 1) for line in lines[1:]]
+    cases = {
+        "no-eta": "\n".join([lines[0].replace("eta_hat", "viscosity", 1)] + lines[1:]) + "\n",
+        "text-value": "\n".join([lines[0], ",".join(text_row)] + lines[2:]) + "\n",
+        "extra-field": "\n".join(lines[:5] + [lines[5] + ",1"] + lines[6:]) + "\n",
+        "empty": "",
+        "repeated": "\n".join([lines[0].replace("St", "phi", 1)] + lines[1:]) + "\n",
+        "all-unsteady": "\n".join(unsteady) + "\n",
+    }
+    for name, text in cases.items():
+        path = variant("malformed-" + name, text)
+        out = os.path.join(WORK, "malformed-" + name + "-out")
+        shutil.rmtree(out, ignore_errors=True)
+        r = fit(path, out, bootstrap=0)
+        lines_err = [x for x in r.stderr.splitlines() if x.strip()]
+        if r.returncode != 2:
+            fail(f"malformed {name}: exit {r.returncode}, expected 2\n{r.stderr}")
+        if len(lines_err) != 1 or not lines_err[0].startswith("fit_model.py: error: ") or path not in lines_err[0]:
+            fail(f"malformed {name}: expected one line 'fit_model.py: error: {path}...', got {r.stderr!r}")
+        if os.path.exists(out):
+            fail(f"malformed {name}: {out} was created")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 4:
+        sys.exit(__doc__)
+    RHEODEM, SCRIPT, WORK = (os.path.abspath(a) for a in sys.argv[1:])
+    shutil.rmtree(WORK, ignore_errors=True)
+    os.makedirs(WORK)
+    case_cpp_python_agree()
+    case_recovery()
+    case_other_gap()
+    case_unsteady()
+    case_too_few()
+    case_malformed()
+    if failures:
+        print(f"\n{len(failures)} failure(s):")
+        for f in failures:
+            print("  - " + f.split("\n")[0])
+        sys.exit(1)
+    print("all fit_model.py checks passed")
