@@ -52,7 +52,7 @@ TEST_CASE("an isotropic random contact network has zero fabric within its statis
   core::Random rng(11);
   std::vector<Vec3> normals(20000);
   for (auto& n : normals) n = random_unit(rng);
-  const analysis::FabricSample a = analysis::fabric(frame_of(normals, -0.01), unit_diameter);
+  const analysis::FabricSample a = analysis::fabric(frame_of(normals, -0.01), unit_diameter, 0.05);
   CHECK(a.contacts == 20000);
   CHECK(a.lubricated == 0);
   const double n = static_cast<double>(normals.size());
@@ -68,7 +68,7 @@ TEST_CASE("an isotropic random contact network has zero fabric within its statis
 
 TEST_CASE("contacts all along one direction give A = nn - I/3 exactly", "[analysis]") {
   const Vec3 n = (1.0 / std::sqrt(14.0)) * Vec3{1.0, -2.0, 3.0};
-  const analysis::FabricSample a = analysis::fabric(frame_of(std::vector<Vec3>(7, n), -0.02), unit_diameter);
+  const analysis::FabricSample a = analysis::fabric(frame_of(std::vector<Vec3>(7, n), -0.02), unit_diameter, 0.05);
   for (int p = 0; p < 3; ++p)
     for (int q = 0; q < 3; ++q)
       CHECK(a.contact(p, q) == Approx(n[p] * n[q] - (p == q ? 1.0 / 3.0 : 0.0)).margin(1e-15));
@@ -97,15 +97,21 @@ TEST_CASE("a sheared frame with contacts along the compressive axis has A_12 < 0
     f.lubrication_force.push_back(lub.lubrication_force[k]);
     f.relative_velocity.push_back({});
   }
-  const analysis::FabricSample a = analysis::fabric(f, unit_diameter);
+  const analysis::FabricSample a = analysis::fabric(f, unit_diameter, 0.05);
   CHECK(a.contacts == 500);
   CHECK(a.lubricated == 500);
   CHECK(a.contact(0, 1) < -0.3);
   CHECK(a.lubrication(0, 1) > 0.3);
   // Beyond the lubrication range (h > 0.05 d_ij) a pair is in neither network.
-  CHECK(analysis::network_of(0.026, 0.5) == analysis::Network::Neither);
-  CHECK(analysis::network_of(0.025, 0.5) == analysis::Network::Lubrication);
-  CHECK(analysis::network_of(-1e-9, 0.5) == analysis::Network::Contact);
+  CHECK(analysis::network_of(0.026, 0.5, 0.05) == analysis::Network::Neither);
+  CHECK(analysis::network_of(0.025, 0.5, 0.05) == analysis::Network::Lubrication);
+  CHECK(analysis::network_of(-1e-9, 0.5, 0.05) == analysis::Network::Contact);
+  // The window is the run's fluid.h_outer: with 0.1 the same pairs at 0.026 < h <= 0.05 are lubricated.
+  CHECK(analysis::network_of(0.026, 0.5, 0.1) == analysis::Network::Lubrication);
+  CHECK(analysis::network_of(0.051, 0.5, 0.1) == analysis::Network::Neither);
+  const PairFrame wide = frame_of(extensional, 0.04);  // 0.025 < h = 0.04 <= 0.1 d_ij = 0.05
+  CHECK(analysis::fabric(wide, unit_diameter, 0.05).lubricated == 0);
+  CHECK(analysis::fabric(wide, unit_diameter, 0.1).lubricated == 500);
 }
 
 TEST_CASE("radial histograms put pairs at known angles into the right bins, both ways", "[analysis]") {
@@ -130,7 +136,7 @@ TEST_CASE("radial histograms put pairs at known angles into the right bins, both
   f.relative_velocity[3] = unit_at(80.0) + Vec3{gammadot * std::sin(275.0 * std::numbers::pi / 180.0) * 1.01, 0.0, 0.0};
 
   analysis::RadialSums sums(bins);
-  analysis::add_radial(sums, f, unit_diameter, gammadot);
+  analysis::add_radial(sums, f, unit_diameter, gammadot, 0.05);
   for (std::size_t b = 0; b < bins; ++b) {
     INFO("bin " << b);
     const double contacts = b == 3 || b == 21 ? 2.0 : (b == 12 || b == 30 ? 1.0 : 0.0);

@@ -13,9 +13,9 @@ namespace rheodem::analysis {
 using core::Tensor3;
 using core::Vec3;
 
-Network network_of(double gap, double d_ij, double h_lub) {
+Network network_of(double gap, double d_ij, double h_out) {
   if (gap < 0.0) return Network::Contact;
-  if (gap > 0.0 && gap <= h_lub * d_ij) return Network::Lubrication;
+  if (gap > 0.0 && gap <= h_out * d_ij) return Network::Lubrication;
   return Network::Neither;
 }
 
@@ -28,11 +28,11 @@ Tensor3 fabric_of(std::span<const Vec3> normals) {
   return a;
 }
 
-FabricSample fabric(const PairFrame& frame, const DiameterOf& diameter) {
+FabricSample fabric(const PairFrame& frame, const DiameterOf& diameter, double h_out) {
   std::vector<Vec3> contact, lubrication;
   for (std::size_t p = 0; p < frame.size(); ++p) {
     const double di = diameter(frame.id_i[p]), dj = diameter(frame.id_j[p]);
-    switch (network_of(frame.gap[p], di * dj / (di + dj))) {
+    switch (network_of(frame.gap[p], di * dj / (di + dj), h_out)) {
       case Network::Contact:
         contact.push_back(frame.normal[p]);
         break;
@@ -62,10 +62,10 @@ double RadialSums::centre(std::size_t bin) const {
   return (static_cast<double>(bin) + 0.5) * 2.0 * std::numbers::pi / static_cast<double>(bins());
 }
 
-void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, double gammadot) {
+void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, double gammadot, double h_out) {
   for (std::size_t p = 0; p < frame.size(); ++p) {
     const double di = diameter(frame.id_i[p]), dj = diameter(frame.id_j[p]);
-    const Network network = network_of(frame.gap[p], di * dj / (di + dj));
+    const Network network = network_of(frame.gap[p], di * dj / (di + dj), h_out);
     if (network == Network::Neither) continue;
     const Vec3& n = frame.normal[p];
     const double theta = std::atan2(n.y, n.x);

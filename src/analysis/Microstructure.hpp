@@ -30,8 +30,9 @@ struct PairFrame {
 using DiameterOf = std::function<double(std::int64_t)>;
 
 enum class Network { Contact, Lubrication, Neither };
-/// Contact network: h < 0; lubrication network: 0 < h ≤ h_lub d_ij (h_lub = 0.05).
-Network network_of(double gap, double d_ij, double h_lub = 0.05);
+/// Contact network: h < 0; lubrication network: 0 < h ≤ h_out d_ij, with h_out the run's outer lubrication cut-off
+/// (fluid.h_outer, 0.05 by default): the network is what the kernel lubricated.
+Network network_of(double gap, double d_ij, double h_out);
 
 struct FabricSample {
   core::Tensor3 contact, lubrication;  ///< A = (1/N_c) Σ n n − I/3 (zero for an empty network)
@@ -39,7 +40,7 @@ struct FabricSample {
 };
 
 /// Fabric of both networks in one frame.
-FabricSample fabric(const PairFrame& frame, const DiameterOf& diameter);
+FabricSample fabric(const PairFrame& frame, const DiameterOf& diameter, double h_out);
 /// A = (1/N) Σ n n − I/3 of a set of unit vectors.
 core::Tensor3 fabric_of(std::span<const core::Vec3> normals);
 
@@ -63,7 +64,7 @@ struct RadialSums {
 };
 
 /// Adds one frame. v'_i − v'_j = (v_i − v_j) − γ̇ (r_ij · e_y) e_x with r_ij = n_ij (h + a_i + a_j).
-void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, double gammadot);
+void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, double gammadot, double h_out);
 
 /// Velocity correlation c(r) = Σ_{i<j} v̄_i·v̄_j δ(r_ij − r) / Σ_{i<j} δ(r_ij − r), with cell binning: the velocities
 /// are summed on a periodic grid of cells in the fractional coordinates of the (sheared) cell, the grid's

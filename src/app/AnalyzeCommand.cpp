@@ -255,14 +255,14 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
   try {
     for (std::size_t q = static_cast<std::size_t>(rank); q < pair_frames.size(); q += static_cast<std::size_t>(ranks)) {
       const analysis::PairFrame frame = read_pair_frame(file, info, pair_frames[q]);
-      const analysis::FabricSample a = analysis::fabric(frame, diameter);
+      const analysis::FabricSample a = analysis::fabric(frame, diameter, info.scene.h_outer);
       double* f = &fabric_rows[q * kFabricWidth];
       std::copy(a.contact.t.begin(), a.contact.t.end(), f);
       std::copy(a.lubrication.t.begin(), a.lubrication.t.end(), f + 9);
       f[18] = static_cast<double>(a.contacts);
       f[19] = static_cast<double>(a.lubricated);
       analysis::RadialSums sums(bins);
-      analysis::add_radial(sums, frame, diameter, gammadot);
+      analysis::add_radial(sums, frame, diameter, gammadot, info.scene.h_outer);
       double* r = &radial_rows[q * radial_width];
       for (const auto* v : {&sums.contact_force, &sums.contact_pairs, &sums.lubrication_force, &sums.lubrication_pairs,
                             &sums.velocity_pairs})
@@ -671,7 +671,7 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
                 std::accumulate(fabric_series[18].begin(), fabric_series[18].end(), 0.0) /
                     static_cast<double>(pair_frames.size()));
     if (network_empty[1])
-      std::printf("  lubrication fabric       empty network (no pairs with 0 < h <= 0.05 d_ij)\n");
+      std::printf("  lubrication fabric       empty network (no pairs with 0 < h <= %g d_ij)\n", info.scene.h_outer);
     else
       std::printf("  lubrication fabric A_12  %.4g +- %.2g\n", fabric_mean[10].mean, fabric_mean[10].error);
     if (fit)

@@ -23,6 +23,7 @@ pair records every 250 steps), then checks
      --from-strain beyond the end, steady frames spanning less than one window, frames further apart than the
      window (names output.trajectory_every), an unsheared run, a missing file, a text file, an HDF5 file without
      the layout, run.h5 truncated to half its size;
+  3c. a run with fluid.h_outer = 0.1: its lubrication network (fabric, counts) is 0 < h <= 0.1 d_ij;
   5. the same failures (on 2 ranks) with --out a directory holding an earlier analysis: its files stay
      byte-identical and no other file appears.
 Exit status 1 with a list of failures otherwise.
@@ -34,6 +35,7 @@ import shutil
 import subprocess
 import sys
 import time
+import tomllib
 
 import h5py
 import numpy as np
@@ -231,6 +233,9 @@ class RunData:
             self.contact = f["observables/stress_contact/value"][()]
             self.fluid = f["observables/stress_fluid/value"][()]
             self.kinetic = f["observables/stress_kinetic/value"][()]
+            resolved = f["parameters/scene_resolved"][()]
+        # The lubrication network is what the run lubricated: 0 < h <= fluid.h_outer d_ij, read from the run.
+        self.h_outer = tomllib.loads(resolved.decode() if isinstance(resolved, bytes) else resolved)["fluid"]["h_outer"]
         self.gammadot = 0.01
         self.window = 2.0 / (self.gammadot * self.edges[1, 1])
 
@@ -254,7 +259,7 @@ class RunData:
         dj = self.diameter[np.searchsorted(self.ids, ij[:, 1])]
         dij = di * dj / (di + dj)
         out = []
-        for mask in (h < 0, (h > 0) & (h <= 0.05 * dij)):
+        for mask in (h < 0, (h > 0) & (h <= self.h_outer * dij)):
             m = n[mask]
             a = np.einsum("pa,pb->ab", m, m) / len(m) - np.eye(3) / 3 if len(m) else np.zeros((3, 3))
             out.append((a, int(mask.sum())))
@@ -476,6 +481,23 @@ def main():
         if not rows or any(row[k] != "" for row in rows for k in lub):
             fail("dry run: fabric.csv gives a lubrication fabric for an empty network")
     log("checked a dry run")
+    # 3c. a run with fluid.h_outer = 0.1: the lubrication network is the run's window, not 0.05 d_ij
+    wide_run = run(rheodem, scene, os.path.join(work, "wide"), ["fluid.h_outer=0.1"])
+    wide = RunData(wide_run)
+    wide_out = os.path.join(work, "analysis-wide")
+    r = analyze(rheodem, wide_run, wide_out, 2)
+    if r.returncode != 0:
+        fail(f"analyze of a run with fluid.h_outer = 0.1 exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
+    else:
+        k = wide.steady_pairs(FROM_STRAIN)[0]
+        rows = slice(wide.offset[k], wide.offset[k] + wide.count[k])
+        ij, h = wide.pair_id[rows], wide.gap[rows]
+        d = lambda ids: wide.diameter[np.searchsorted(wide.ids, ids)]
+        dij = d(ij[:, 0]) * d(ij[:, 1]) / (d(ij[:, 0]) + d(ij[:, 1]))
+        if not np.any((h > 0.05 * dij) & (h <= 0.1 * dij)):
+            fail("h_outer = 0.1: test set-up: no pair with 0.05 < h/d_ij <= 0.1 in the first steady frame")
+        check_consistency(wide, wide_out, FROM_STRAIN, "fluid.h_outer = 0.1")
+    log("checked a run with fluid.h_outer = 0.1")
     # 4. error cases: the runs and files they need
     no_pairs = run(rheodem, scene, os.path.join(work, "no-pairs"), ["output.pairs_every=0", "run.strain=0.3"])
     sparse = run(rheodem, scene, os.path.join(work, "sparse"), ["output.trajectory_every=6000"])
