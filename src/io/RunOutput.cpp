@@ -49,14 +49,16 @@ void put_stopping(JsonWriter& json, const StoppingReport& s) {
   json.begin_object("stopping")
       .value("mode", s.mode)
       .value("steady", s.steady())
-      .value("target_reached", t.accurate)
+      .value("target_reached", s.target_reached())
+      .value("errors_converged", t.errors_converged)
       .value("target_error", s.target_error)
       .value("transient_end_strain", s.transient_end_strain)
       .value("steady_samples", static_cast<std::int64_t>(t.steady_samples))
       .value("independent_blocks", static_cast<std::int64_t>(t.independent_blocks));
   json.begin_object("achieved_error").value("sigma_xy", t.error_sigma_xy).value("pressure", t.error_pressure);
   json.end_object();
-  json.value("reason", s.steady() ? std::string() : t.reason);
+  // Why the run is not steady, or (run.until = "steady") why it did not reach its target.
+  json.value("reason", s.steady() && (s.mode != "steady" || s.target_reached()) ? std::string() : t.reason);
   if (!s.warning.empty()) json.value("warning", s.warning);
   json.value("method", "MSER-5 transient end (White 1997), block-averaged relative errors over the steady part");
   json.end_object();

@@ -22,12 +22,10 @@ struct StoppingReport {
   double transient_end_strain = 0.0;
   analysis::SteadyVerdict test;
   std::string warning;  ///< a fixed-length run whose discarded start-up is shorter than the transient
-  /// Steady: a transient end was found, with enough steady samples for an error (and, for run.until = "steady",
-  /// errors at the target).
-  bool steady() const {
-    return test.settled && test.steady_samples >= analysis::SteadyTest{}.min_steady_samples &&
-           (mode != "steady" || test.accurate);
-  }
+  /// Steady: a transient end was found, with enough steady samples after it for an error.
+  bool steady() const { return test.settled && test.steady_samples >= analysis::SteadyTest{}.min_steady_samples; }
+  /// The accuracy target reached: errors known (levelled off with the block length) and at or below the target.
+  bool target_reached() const { return steady() && test.errors_converged && test.accurate; }
 };
 
 /// Everything summary.json holds besides the scene.

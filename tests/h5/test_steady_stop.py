@@ -8,8 +8,8 @@
    achieved errors at or below it and a transient end inside the run.
 2. It is restartable: killed (SIGKILL) after a checkpoint and continued with --restart, the run stops at the step
    of the uninterrupted run, with the same final state.
-3. A run that cannot reach its target by run.max_strain ends with exit 0, steady false and the reason, and says so
-   on the console.
+3. A run that cannot reach its target by run.max_strain ends with exit 0, target_reached false and the reason, and
+   says so on the console.
 4. A tighter target (3.5% against 8%, which the run passes when its errors are first known) runs longer, to its
    target or to run.max_strain with the reason.
 5. A fixed-length run whose run.discard_strain ends before the transient does gets a warning.
@@ -70,7 +70,8 @@ def same_decision_on_every_rank_count(rheodem, work, scene, failures):
         run(rheodem, ranks, [scene, "--out", out])
         s = summary(out)
         stop = s["stopping"]
-        if not (stop["steady"] and stop["target_reached"] and stop["mode"] == "steady" and s["completed"]):
+        if not (stop["steady"] and stop["target_reached"] and stop["errors_converged"] and stop["mode"] == "steady"
+                and s["completed"]):
             failures.append(f"{ranks} ranks: not a steady, completed stop: {stop}")
         if max(stop["achieved_error"].values()) > stop["target_error"]:
             failures.append(f"{ranks} ranks: errors {stop['achieved_error']} above the target")
@@ -114,9 +115,9 @@ def unreachable_target(rheodem, work, scene, failures):
     r = run(rheodem, 1, [scene, "--set", "run.max_strain=1.5", "--set", "run.target_error=0.001", "--out", out])
     s = summary(out)
     stop = s["stopping"]
-    if stop["steady"] or stop["target_reached"] or not stop["reason"]:
+    if stop["target_reached"] or not stop["reason"]:
         failures.append(f"an unreachable target: {stop}")
-    if "warning: not steady" not in r.stderr:
+    if "warning: not steady" not in r.stderr and "warning: target" not in r.stderr:
         failures.append(f"an unreachable target: the console does not say so:\n{r.stderr}")
     if abs(s["strain"] - 1.5) > 0.01:
         failures.append(f"an unreachable target: stopped at strain {s['strain']}, not run.max_strain")
