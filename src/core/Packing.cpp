@@ -465,6 +465,20 @@ class OverlapRelaxer {
 
 }  // namespace
 
+std::size_t large_sphere_count(std::size_t count, double size_ratio) {
+  const double n_large_exact = static_cast<double>(count) / (1.0 + size_ratio * size_ratio * size_ratio);
+  return std::clamp<std::size_t>(static_cast<std::size_t>(std::llround(n_large_exact)), 1, count - 1);
+}
+
+Vec3 packing_box(const PackingSpec& spec) {
+  validate(spec);
+  const std::size_t n_large = large_sphere_count(spec.count, spec.size_ratio);
+  const double ratio3 = spec.size_ratio * spec.size_ratio * spec.size_ratio;
+  const double solid = kPi / 6.0 * (static_cast<double>(spec.count - n_large) + static_cast<double>(n_large) * ratio3);
+  const double scale = std::cbrt(solid / spec.phi / (spec.aspect.x * spec.aspect.y * spec.aspect.z));
+  return scale * spec.aspect;
+}
+
 Packing generate_packing(const PackingSpec& spec) {
   validate(spec);
   const std::size_t n = spec.count;
@@ -472,8 +486,7 @@ Packing generate_packing(const PackingSpec& spec) {
   const std::array<double, 2> diameters{1.0, ratio};
 
   // Species: equal total volume, N_l = round(N / (1 + ratio³)), each species present at least once; shuffled.
-  const double n_large_exact = static_cast<double>(n) / (1.0 + ratio * ratio * ratio);
-  const auto n_large = std::clamp<std::size_t>(static_cast<std::size_t>(std::llround(n_large_exact)), 1, n - 1);
+  const std::size_t n_large = large_sphere_count(n, ratio);
   std::vector<std::uint8_t> species(n, 0);
   std::fill(species.begin(), species.begin() + static_cast<std::ptrdiff_t>(n_large), std::uint8_t{1});
   Random rng(spec.seed);

@@ -31,6 +31,15 @@ struct Packing {
   double max_overlap_fraction = 0;
 };
 
+/// Number of large spheres generate_packing makes: round(N / (1 + ratio³)) (equal volume of the two species), at
+/// least 1 and at most N − 1.
+std::size_t large_sphere_count(std::size_t count, double size_ratio);
+
+/// The box generate_packing(spec) makes (edges ∝ spec.aspect, volume Σ π d³ / 6 / φ), to round-off, without making
+/// the packing: for checks of the box against the cut-offs before anything is allocated. Throws like
+/// generate_packing for an impossible spec.
+Vec3 packing_box(const PackingSpec& spec);
+
 /// Generates a packing (method and trade-offs: Packing.cpp). Throws std::invalid_argument, naming the field, for
 /// impossible specs: N < 2, φ outside (0, 0.74), ratio ≤ 0 or non-finite, an aspect component ≤ 0 or non-finite, or
 /// a box edge below 1/8 of the neighbour cut-off (≈ 0.2 d_s: extreme aspect). The species are shuffled over the
