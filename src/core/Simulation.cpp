@@ -45,7 +45,7 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
   SimulationParams no_history = params_;
   no_history.dt = 0.0;
   compute_forces(false, no_history);
-  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction));
+  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction), true);
   snapshot_good_state();
 }
 
@@ -365,17 +365,23 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
   exchange_.reverse(store_);
 }
 
-void Simulation::check_overlap(double global_max_overlap) const {
+void Simulation::check_overlap(double global_max_overlap, bool initial) const {
   if (global_max_overlap <= params_.max_overlap) return;  // false for NaN too
   const bool here = force_stats_.max_overlap_fraction == global_max_overlap;
   std::ostringstream msg;
-  msg << "unstable at step " << step_ << ": ";
+  if (!initial) msg << "unstable at step " << step_ << ": ";
   if (here) {
     msg << "particles " << store_.id[force_stats_.worst_i] << " and " << store_.id[force_stats_.worst_j] << " ";
   }
-  msg << "overlap by " << global_max_overlap << " d_ij (limit run.max_overlap = " << params_.max_overlap
-      << "); the time step (dt = " << params_.dt << ") is likely too large for the contact stiffness or the shear "
-      << "rate too close to the soft limit";
+  msg << "overlap by " << global_max_overlap << " d_ij (limit run.max_overlap = " << params_.max_overlap << ")";
+  if (initial) {
+    msg << " in the initial state, before any step: a random packing above its jamming density (packing.phi about "
+        << "0.64) cannot avoid overlaps, and explicit particles must not overlap; lower packing.phi, move the "
+        << "particles apart or raise run.max_overlap";
+  } else {
+    msg << "; the time step (dt = " << params_.dt << ") is likely too large for the contact stiffness or the shear "
+        << "rate too close to the soft limit";
+  }
   throw InstabilityError(msg.str(), here || (exchange_.rank() == 0 && !std::isfinite(global_max_overlap)));
 }
 

@@ -152,7 +152,8 @@ class Simulation {
   void gather_pair_results();
   void snapshot_good_state();
   void sample();
-  void check_overlap(double global_max_overlap) const;
+  /// `initial`: the check of the state a fresh run starts from, whose overlaps the time step cannot have made.
+  void check_overlap(double global_max_overlap, bool initial = false) const;
   double list_cutoff() const;
 
   SimulationParams params_;
