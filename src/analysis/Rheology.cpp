@@ -1,9 +1,24 @@
 #include "analysis/Rheology.hpp"
 
 #include <cmath>
+#include <limits>
+#include <optional>
 #include <stdexcept>
 
 namespace rheodem::analysis {
+
+namespace {
+
+/// A ratio of means that the samples leave undefined is reported as absent, not as NaN: I_I = γ̇ / sqrt(P) when the
+/// mean pressure is ≤ 0, μ or I_V when it is 0. When only some blocks' means make it undefined (P changes sign from
+/// block to block) the mean stands and its error is unbounded: +inf (written as null in summary.json).
+std::optional<MeanError> defined_or_absent(MeanError m) {
+  if (!std::isfinite(m.mean)) return std::nullopt;
+  if (!std::isfinite(m.error)) m.error = std::numeric_limits<double>::infinity();
+  return m;
+}
+
+}  // namespace
 
 SteadyState steady_state(const std::vector<core::StressSample>& samples, double gammadot, double eta,
                          std::size_t n_particles, double discard_strain, std::int64_t discard_steps) {
@@ -56,12 +71,15 @@ SteadyState steady_state(const std::vector<core::StressSample>& samples, double 
   const std::size_t block = std::max(out.sigma_xy.block, out.pressure.block);
   const std::vector<std::span<const double>> sp = {s[Sxy], s[P]};
   if (eta > 0.0 && gammadot > 0.0) {
-    out.eta_s = derived_average(sp, block, [&](const std::vector<double>& m) { return m[0] / (eta * gammadot); });
-    out.i_v = derived_average(sp, block, [&](const std::vector<double>& m) { return eta * gammadot / m[1]; });
+    out.eta_s = defined_or_absent(
+        derived_average(sp, block, [&](const std::vector<double>& m) { return m[0] / (eta * gammadot); }));
+    out.i_v = defined_or_absent(
+        derived_average(sp, block, [&](const std::vector<double>& m) { return eta * gammadot / m[1]; }));
   }
   if (gammadot > 0.0) {
-    out.mu = derived_average(sp, block, [](const std::vector<double>& m) { return m[0] / m[1]; });
-    out.i_i = derived_average(sp, block, [&](const std::vector<double>& m) { return gammadot / std::sqrt(m[1]); });
+    out.mu = defined_or_absent(derived_average(sp, block, [](const std::vector<double>& m) { return m[0] / m[1]; }));
+    out.i_i = defined_or_absent(
+        derived_average(sp, block, [&](const std::vector<double>& m) { return gammadot / std::sqrt(m[1]); }));
   }
   return out;
 }

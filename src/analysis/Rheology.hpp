@@ -27,6 +27,8 @@ struct SteadyState {
   MeanError contacts_per_particle, lubricated_per_particle;
   std::optional<MeanError> eta_s;         ///< absent without fluid
   std::optional<MeanError> mu, i_v, i_i;  ///< absent without shear (or, for I_V, without fluid)
+  // A ratio the samples leave undefined (I_I at a mean pressure <= 0) is absent too; one whose block means are
+  // undefined in some blocks has error +inf (Rheology.cpp), never NaN.
 };
 
 /// Averages the samples with strain ≥ discard_strain and step > discard_steps. Throws std::runtime_error when fewer
