@@ -69,6 +69,8 @@ add_library(rheodem::analysis ALIAS rheodem_analysis)
 
 add_library(rheodem_io STATIC
   src/io/Scene.cpp
+  src/io/InitialFile.cpp
+  src/io/Preflight.cpp
   src/io/ParticleCsv.cpp
   src/io/LammpsData.cpp
   src/io/RunOutput.cpp

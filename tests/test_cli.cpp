@@ -42,7 +42,7 @@ TEST_CASE("bad input: a clear error naming the key, a non-zero exit, nothing wri
       {"--set fluid.viscosity=1", "unknown key 'fluid.viscosity'"},
       {"--set packing.phi=0.8", "packing.phi must lie in (0, 0.74)"},
       {"--set fluid.eta_hat=-1", "fluid.eta_hat must lie in [0, 100]"},
-      {"--set particles.count=1", "particles.count must be an integer in [2, 2e9]"},
+      {"--set particles.count=1", "particles.count must be an integer in [2, 1e8]"},
       {"--set initial.file=/nonexistent.csv --set box.lengths=[5,5,5]", "'/nonexistent.csv' cannot be opened"},
   };
   for (const auto& c : cases) {

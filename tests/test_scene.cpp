@@ -53,7 +53,7 @@ TEST_CASE("wrong types and impossible values name the key and the allowed range"
   CHECK_THROWS_WITH(parse(kBase, {"packing.phi=0.74"}), Contains("packing.phi") && Contains("(0, 0.74)"));
   CHECK_THROWS_WITH(parse(kBase, {"packing.phi=0"}), Contains("packing.phi"));
   CHECK_THROWS_WITH(parse(kBase, {"fluid.eta_hat=-1e-3"}), Contains("fluid.eta_hat") && Contains("[0, 100]"));
-  CHECK_THROWS_WITH(parse(kBase, {"particles.count=1"}), Contains("particles.count") && Contains("[2, 2e9]"));
+  CHECK_THROWS_WITH(parse(kBase, {"particles.count=1"}), Contains("particles.count") && Contains("[2, 1e8]"));
   CHECK_THROWS_WITH(parse(kBase, {"particles.count=2.5"}), Contains("particles.count must be an integer"));
   CHECK_THROWS_WITH(parse(kBase, {"packing.phi=dense"}), Contains("packing.phi must be a number"));
   CHECK_THROWS_WITH(parse(kBase, {"box.lengths=[1, 2]"}), Contains("box.lengths must be an array of 3 numbers"));

@@ -185,10 +185,15 @@ LammpsData read_lammps_data(const std::string& path) {
   const core::Vec3& length = data.lengths;
   // LAMMPS refuses |xy| > Lx/2 unless told `box tilt large`; such a cell is the same lattice as the one whose a2 is
   // reduced by a multiple of a1, which rheodem's Box requires.
+  // std::remainder is exact (a huge tilt minus round(tilt / Lx) Lx is not: it left a tilt far beyond Lx / 2, and the
+  // loop below then stepped one ulp at a time for ever); the loop only mends the rounding of the division by Ly.
   double reduced_tilt = tilt[0];
-  if (std::abs(reduced_tilt) > 0.5 * length.x) reduced_tilt -= std::round(reduced_tilt / length.x) * length.x;
+  if (std::abs(reduced_tilt) > 0.5 * length.x) reduced_tilt = std::remainder(reduced_tilt, length.x);
   data.strain = reduced_tilt / length.y;
-  while (std::abs(data.strain * length.y) > 0.5 * length.x) data.strain = std::nextafter(data.strain, 0.0);
+  for (int ulp = 0; ulp < 8 && std::abs(data.strain * length.y) > 0.5 * length.x; ++ulp)
+    data.strain = std::nextafter(data.strain, 0.0);
+  if (std::abs(data.strain * length.y) > 0.5 * length.x || !std::isfinite(data.strain))
+    throw reader.fail(tilt_line, "the tilt xy = " + std::to_string(tilt[0]) + " cannot be reduced into the box");
   const core::Box box(length, 0.0, data.strain);
 
   // Sections.

@@ -40,6 +40,10 @@ std::string normalized(const std::string& line) {
 
 }  // namespace
 
+bool is_particle_csv_header(const std::string& line) {
+  return normalized(line) == kParticleCsvHeader;
+}
+
 bool is_particle_csv(const std::string& path) {
   std::ifstream in(path);
   std::string line;

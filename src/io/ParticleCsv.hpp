@@ -13,6 +13,9 @@ namespace rheodem::io {
 
 inline constexpr const char* kParticleCsvHeader = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz";
 
+/// True when `line` is the header kParticleCsvHeader (blanks around the commas and at the ends ignored).
+bool is_particle_csv_header(const std::string& line);
+
 /// True when `path` is a particle CSV: its first line that is neither blank nor a '#' comment is the header
 /// kParticleCsvHeader (blanks around the commas ignored). This is how `initial.file` tells a CSV from a LAMMPS data
 /// file, whose first line is a free title and which has no such header. False for a file that cannot be opened.

@@ -35,6 +35,11 @@ struct Scene {
   // [initial]
   std::string initial_file;     ///< particle CSV or LAMMPS data file of explicit particles; empty for a random packing
   bool initial_lammps = false;  ///< initial_file is a LAMMPS data file (not a particle CSV): the box comes from it
+  std::string initial_format_reason;  ///< why initial_file was taken for its format, for messages
+  /// particles.count / packing.phi were given with initial_file where they would override it (see parse_scene): they
+  /// must then agree with the file (io/InitialFile.hpp checks them against its particles).
+  bool count_must_match_file = false;
+  bool phi_must_match_file = false;
   // [box]
   std::optional<core::Vec3> box_lengths;
   double box_strain = 0.0;
@@ -79,11 +84,29 @@ struct Scene {
   core::SimulationParams simulation_params(double d_min) const;
 };
 
-/// Reads `path`, applies `overrides` ("section.key=value", the value in TOML syntax or a bare string) and checks
-/// everything. Throws SceneError.
+/// Largest values of the keys (`rheodem keys` gives each key's range): beyond them a value is a typo or an overflow,
+/// not a run.
+inline constexpr std::int64_t kMaxParticles = 100'000'000;     ///< the random packing is made serially on every rank
+inline constexpr std::int64_t kMaxSteps = 10'000'000'000'000;  ///< 1e13 steps, also the limit on run.strain's steps
+inline constexpr double kMaxStrain = 1e6;
+inline constexpr double kMaxBoxEdge = 1e4;  ///< in d_s; also checked on the box of a LAMMPS data file
+
+/// Reads `path` (a regular file), applies `overrides` ("section.key=value", the value in TOML syntax or a bare
+/// string) and checks everything. Throws SceneError.
+///
+/// Precedence: an override replaces the scene's value, and the same key twice among the overrides is an error. With
+/// explicit particles (initial.file) the keys of the random packing (particles.count, .seed, .size_ratio,
+/// packing.phi) would be ignored, so giving them is an error, except for one given in the scene file when
+/// initial.file comes from an override (the command line then replaces the scene's packing as a whole), and for
+/// particles.count and packing.phi, which may be given to assert what the file holds (checked when it is read).
 Scene load_scene(const std::string& path, const std::vector<std::string>& overrides);
 /// Same, from TOML text already in memory.
 Scene parse_scene(const std::string& text, const std::string& source, const std::vector<std::string>& overrides);
+
+/// Checks the run length against the start-up left out of the averages, once the number of steps is known
+/// (`n_steps` total steps at time step `dt`): run.discard_steps and run.discard_strain must leave at least one step.
+/// Throws SceneError.
+void check_run_length(const Scene& scene, std::int64_t n_steps, double dt);
 
 /// The scene as the run used it: every key with its value (defaults filled in, dt resolved), as TOML that
 /// parse_scene reads back to the same scene.
