@@ -174,7 +174,10 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
                                   : std::filesystem::path(options.input).parent_path().string();
   if (options.angular_bins < 4 || options.angular_bins > 3600)
     throw io::SceneError("--angular-bins must lie in [4, 3600]");
-  if (!(options.cell > 0.0) || !(options.bin > 0.0)) throw io::SceneError("--cell and --bin must be positive");
+  if (!(options.cell > 0.0 && std::isfinite(options.cell)) || !(options.bin > 0.0 && std::isfinite(options.bin)))
+    throw io::SceneError("--cell and --bin must be positive (finite lengths in d)");
+  if (options.from_strain && !(*options.from_strain >= 0.0 && *options.from_strain <= io::kMaxStrain))
+    throw io::SceneError("--from-strain must be a finite number >= 0 (a strain in [0, 1e6])");
 
   // Each rank reads the file by itself (read-only, no collective I/O needed).
   h5::Handle file;

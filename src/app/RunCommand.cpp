@@ -20,6 +20,7 @@
 #include "io/Checkpoint.hpp"
 #include "io/LammpsData.hpp"
 #include "io/ParticleCsv.hpp"
+#include "io/Preflight.hpp"
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
 #include "io/Scene.hpp"
@@ -204,6 +205,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
   auto path = [&](const char* name) {
     return (std::filesystem::path(out_dir.empty() ? "." : out_dir) / name).string();
   };
+  io::check_before_run(scene, out_dir, resuming, mpi.comm());  // output directory, memory, initial state (exit 2)
 
   comm::DecompositionOptions decomposition;
   decomposition.kind = scene.decomposition == "metis" ? comm::DecompositionOptions::Kind::Metis
@@ -275,6 +277,7 @@ int run_command(const RunOptions& options, comm::MpiContext& mpi) {
                          " steps; at most 1e13 are allowed: raise the shear rate or lower the strain");
   }
   const auto n_steps = static_cast<std::int64_t>(wanted_steps);
+  io::check_run_length(scene, n_steps, params.dt);  // discard_steps / discard_strain against the run length
 
   // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
   // ranks fail it together.

@@ -4,6 +4,7 @@
 // DIR]`.
 #include <CLI/CLI.hpp>
 #include <iostream>
+#include <string>
 
 #include "app/AnalyzeCommand.hpp"
 #include "app/ExportCommand.hpp"
@@ -11,6 +12,29 @@
 #include "comm/MpiContext.hpp"
 #include "core/Simulation.hpp"
 #include "io/Scene.hpp"
+
+namespace {
+
+/// "run, keys, export, analyze".
+std::string subcommand_names(const CLI::App& cli) {
+  std::string names;
+  for (const auto* sub : cli.get_subcommands([](const CLI::App*) { return true; }))
+    names += (names.empty() ? "" : ", ") + sub->get_name();
+  return names;
+}
+
+/// Why the command line names no subcommand that exists (empty when it does, or starts with an option such as
+/// --help, which CLI11 handles). CLI11 says only "A subcommand is required" for a mistyped one.
+std::string subcommand_problem(const CLI::App& cli, int argc, char** argv) {
+  if (argc < 2) return "a subcommand is required: " + subcommand_names(cli) + " (rheodem --help)";
+  const std::string first = argv[1];
+  if (first.empty() || first[0] == '-') return "";
+  for (const auto* sub : cli.get_subcommands([](const CLI::App*) { return true; }))
+    if (sub->get_name() == first) return "";
+  return "unknown subcommand '" + first + "'; the subcommands are " + subcommand_names(cli) + " (rheodem --help)";
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   rheodem::comm::MpiContext mpi(argc, argv);
@@ -46,6 +70,8 @@ int main(int argc, char** argv) {
 
   int code = 0;
   try {
+    if (const std::string problem = subcommand_problem(cli, argc, argv); !problem.empty())
+      throw rheodem::io::SceneError(problem);
     cli.parse(argc, argv);
     if (cli.got_subcommand("keys")) {
       if (mpi.rank() == 0) std::cout << rheodem::io::describe_keys();
