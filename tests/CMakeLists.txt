@@ -11,6 +11,7 @@ add_executable(rheodem_unit_tests
   test_engine.cpp
   test_scene.cpp
   test_lammps_data.cpp
+  test_preflight.cpp
   test_block_average.cpp
   test_microstructure.cpp)
 target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 Eigen3::Eigen rheodem_warnings)

@@ -147,7 +147,9 @@ TEST_CASE("on two ranks an error ends every rank with one message and a non-zero
 
 TEST_CASE("a run on two ranks gives the one-rank steady state with deterministic summation", "[cli][mpi]") {
   const auto dir = test::work_dir("cli-mpi-same");
-  const std::string sets = kTiny + " --set parallel.deterministic=true --set particles.count=400";
+  // kTiny at 400 particles (a key given twice with --set is an error).
+  std::string sets = kTiny + " --set parallel.deterministic=true";
+  sets.replace(sets.find("particles.count=200"), std::string("particles.count=200").size(), "particles.count=400");
   const auto one = test::run_rheodem("run " + scene() + " " + sets + " --out '" + (dir / "one").string() + "'", dir, 1);
   const auto two = test::run_rheodem("run " + scene() + " " + sets + " --out '" + (dir / "two").string() + "'", dir, 2);
   INFO(one.err << two.err);

@@ -545,7 +545,7 @@ void check_run_length(const Scene& scene, std::int64_t n_steps, double dt) {
                      ") must be smaller than the run length, " + length + ": nothing would be left to average");
   const double run_strain = static_cast<double>(n_steps) * scene.gammadot_hat * dt;
   if (scene.gammadot_hat > 0.0 && scene.discard_strain >= run_strain)
-    throw SceneError(scene.source + ": run.discard_strain (" + std::to_string(scene.discard_strain) +
+    throw SceneError(scene.source + ": run.discard_strain (" + text(scene.discard_strain) +
                      ") must be smaller than the run's strain, " + text(run_strain) + " in " + length +
                      ": nothing would be left to average");
 }
