@@ -1,6 +1,8 @@
 // The command line as a user meets it: bad input refused with a clear message and nothing written, every summary
 // key present, the final state readable as an initial state, a blow-up stopped with the last good state on disk.
 #include <catch2/catch.hpp>
+#include <chrono>
+#include <fstream>
 
 #include "RunSupport.hpp"
 
@@ -78,6 +80,7 @@ TEST_CASE("summary.json has every key, and the final state runs again as an init
   }
   CHECK(test::json_number(json, "N", false) == 200);
   CHECK(test::json_number(json, "phi", false) == Approx(0.5));
+  CHECK_THAT(r.out, !Contains("nan"));  // an undefined ratio or error is left out or inf, never printed as NaN
   const std::string stress = test::slurp(dir / "a" / "stress.csv");
   CHECK_THAT(stress, Contains("step,time,strain"));
 
@@ -161,4 +164,130 @@ TEST_CASE("a run on two ranks gives the one-rank steady state with deterministic
   const double s1 = test::json_number(test::slurp(dir / "one" / "summary.json"), "sigma_xy");
   const double s2 = test::json_number(test::slurp(dir / "two" / "summary.json"), "sigma_xy");
   CHECK(s1 == Approx(s2).epsilon(1e-12));  // the stress sums are reduced in a rank-dependent order
+}
+
+namespace {
+std::string quoted(const std::filesystem::path& p) {
+  std::string q(1, '\'');  // built piecewise: GCC 12 warns falsely (-Wrestrict) on "literal" + std::string
+  q += p.string();
+  q += '\'';
+  return q;
+}
+void write(const std::filesystem::path& p, const std::string& text) {
+  std::ofstream out(p);
+  out << text;
+}
+}  // namespace
+
+TEST_CASE("input that ran, hung or misled before: exit 2 with one message naming the cause, nothing written", "[cli]") {
+  const auto dir = test::work_dir("cli-inputs");
+  const auto out = dir / "out";
+  const std::string header = "id,diameter,x,y,z,vx,vy,vz,wx,wy,wz\n";
+  std::filesystem::create_directories(dir / "a-directory");
+  write(dir / "a-file", "x");
+  write(dir / "wrong-header.csv", "id,d,x\n0,1,1\n");
+  write(dir / "empty.csv", "");
+  write(dir / "overlap.csv", header + "0,1,1,1,1,0,0,0,0,0,0\n1,1,1.3,1,1,0,0,0,0,0,0\n2,1,5,5,5,0,0,0,0,0,0\n");
+  write(dir / "fast.csv", header + "0,1,1,1,1,0,0,0,0,0,0\n4,1,5,5,5,0,0,1e5,0,0,0\n2,1,8,8,8,0,0,0,0,0,0\n");
+  write(dir / "empty-section.toml", "[solver]\n[shear]\ngammadot_hat = 1e-3\n[run]\nstrain = 0.01\n");
+  const std::string box = " --set box.lengths=[10,10,10]";
+  // kTiny without particles.count, which an initial file would contradict.
+  const std::string tiny = kTiny.substr(kTiny.find("--set run.strain"));
+  struct Case {
+    std::string args, expect;
+  };
+  const std::vector<Case> cases = {
+      {scene() + " " + kTiny + " --set output.trajectory_strain=inf",
+       "output.trajectory_strain must be > 0 (a finite number in (0, 1e6])"},
+      {scene() + " --set particles.count=1000000000",
+       "particles.count = 1000000000 must be an integer in [2, 1e8]: a run of that many spheres needs about"},
+      {quoted(dir / "a-directory") + " --set run.steps=1", "is a directory, not a scene (TOML) file"},
+      {scene() + " " + tiny + " --set initial.file=" + quoted(dir / "a-directory") + box,
+       "a-directory' is a directory, not a particle CSV or LAMMPS data file"},
+      {scene() + " " + tiny + " --set initial.file=" + quoted(dir / "wrong-header.csv") + box,
+       "was read as a particle CSV (its name ends in .csv"},
+      {scene() + " " + tiny + " --set initial.file=" + quoted(dir / "empty.csv") + box, "empty.csv' is empty"},
+      {scene() + " " + kTiny + " --set run.discard_steps=100000000",
+       "run.discard_steps (100000000) must be smaller than the run length"},
+      {scene() + " " + kTiny + " --set packing.phi=0.7 --set run.max_overlap=0.1",
+       "the random packing leaves overlaps of 0.14 - 0.2 d_ij at this phi"},
+      {scene() + " --set particles.count=2", "particles.count = 2 is too small for the box and its cut-offs"},
+      {scene() + " " + kTiny + " --set run.sample_every=20", "--set run.sample_every is given twice"},
+      {quoted(dir / "empty-section.toml"), "unknown section [solver]"},
+      {scene() + " " + tiny + " --set particles.seed=5 --set initial.file=" + quoted(dir / "overlap.csv") + box,
+       "particles.seed is given with initial.file"},
+      {scene() + " " + tiny + " --set initial.file=" + quoted(dir / "overlap.csv") + box,
+       "particles 0 and 1 of initial.file"},
+      {scene() + " " + tiny + " --set initial.file=" + quoted(dir / "fast.csv") + box, "particle 4 of initial.file"},
+      {scene() + " " + tiny + " --set initial.file=" + quoted(dir / "fast.csv") + box + " --set packing.phi=0.5",
+       "packing.phi = 0.5 is given with initial.file"},
+  };
+  for (const auto& c : cases) {
+    const auto start = std::chrono::steady_clock::now();
+    const auto r = test::run_rheodem("run " + c.args + " --out " + quoted(out), dir);
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    INFO(c.args << "\n" << r.err);
+    CHECK(r.exit_code == 2);
+    CHECK_THAT(r.err, Contains(c.expect));
+    CHECK(count_of(r.err, "rheodem: error:") == 1);
+    CHECK_FALSE(std::filesystem::exists(out));
+    CHECK(seconds < 10.0);  // each is refused before any packing or allocation (well under 1 s when idle)
+  }
+  // Heavy overlaps and absurd velocities are not blamed on the time step.
+  const auto overlap =
+      test::run_rheodem("run " + scene() + " " + tiny + " --set initial.file=" + quoted(dir / "overlap.csv") + box +
+                            " --out " + quoted(out),
+                        dir);
+  CHECK_THAT(overlap.err, !Contains("time step"));
+}
+
+TEST_CASE("a bad output directory is named, exit 2, before anything runs", "[cli]") {
+  const auto dir = test::work_dir("cli-out");
+  write(dir / "a-file", "x");
+  for (const auto& [where, expect] : std::vector<std::pair<std::string, std::string>>{
+           {(dir / "a-file" / "sub").string(),
+            "cannot be created: '" + (dir / "a-file").string() + "' on its path is a regular file"},
+           {(dir / "a-file").string(), "a-file' (--out) is a regular file, not a directory"}}) {
+    const auto r = test::run_rheodem("run " + scene() + " " + kTiny + " --out '" + where + "'", dir);
+    INFO(r.err);
+    CHECK(r.exit_code == 2);
+    CHECK_THAT(r.err, Contains("rheodem: error: output directory '" + where + "'") && Contains(expect));
+    CHECK_THAT(r.err, !Contains("filesystem error"));
+  }
+}
+
+TEST_CASE("a random packing above jamming warns with the overlaps it starts with, and runs", "[cli]") {
+  const auto dir = test::work_dir("cli-dense");
+  const auto r =
+      test::run_rheodem("run " + scene() + " " + kTiny + " --set packing.phi=0.739 --out " + quoted(dir / "out"), dir);
+  INFO(r.err);
+  CHECK(r.exit_code == 0);
+  CHECK_THAT(r.err, Contains("rheodem: warning: packing.phi = 0.739 is above the jamming density") &&
+                        Contains("0.26 - 0.33 d_ij at most"));
+}
+
+TEST_CASE("the command line: unknown subcommands are named, analyze --from-strain must be finite", "[cli]") {
+  const auto dir = test::work_dir("cli-commands");
+  const auto unknown = test::run_rheodem("frobnicate", dir);
+  CHECK(unknown.exit_code == 2);
+  CHECK_THAT(unknown.err, Contains("unknown subcommand 'frobnicate'; the subcommands are run, keys, export, analyze"));
+  const auto none = test::run_rheodem("", dir);
+  CHECK(none.exit_code == 2);
+  CHECK_THAT(none.err, Contains("a subcommand is required: run, keys, export, analyze"));
+  for (const char* bad : {"nan", "inf", "-1"}) {
+    const auto r = test::run_rheodem(std::string("analyze ") + quoted(dir / "run.h5") + " --from-strain " + bad, dir);
+    INFO(bad << ": " << r.err);
+    CHECK(r.exit_code == 2);
+    CHECK_THAT(r.err, Contains("--from-strain must be a finite number >= 0"));
+  }
+}
+
+TEST_CASE("on two ranks a preflight error ends both with one message and exit 2", "[cli][mpi]") {
+  const auto dir = test::work_dir("cli-mpi-preflight");
+  write(dir / "a-file", "x");
+  const auto r = test::run_rheodem("run " + scene() + " " + kTiny + " --out " + quoted(dir / "a-file" / "sub"), dir, 2);
+  INFO(r.err);
+  CHECK(r.exit_code == 2);
+  CHECK(count_of(r.err, "rheodem: error:") == 1);
+  CHECK_THAT(r.err, Contains("is a regular file, not a directory"));
 }

@@ -56,7 +56,7 @@ constexpr std::array<PackingReach, 7> kMeasuredReach{{{0.64, 0.0, 0.0014},
                                                       {0.68, 0.090, 0.134},
                                                       {0.70, 0.142, 0.196},
                                                       {0.72, 0.190, 0.265},
-                                                      {0.74, 0.257, 0.329}}};  // measured at 0.739
+                                                      {0.739, 0.257, 0.329}}};
 /// Below this φ the packing has no overlap at all (the jamming density of the protocol, φ_J ≈ 0.64).
 constexpr double kJammingPhi = 0.64;
 
