@@ -28,6 +28,17 @@ target_compile_definitions(rheodem_physics_tests PRIVATE RHEODEM_SOURCE_DIR="${P
 add_dependencies(rheodem_physics_tests rheodem)
 catch_discover_tests(rheodem_physics_tests TEST_PREFIX "physics: " PROPERTIES LABELS physics ENVIRONMENT "${RHEODEM_TEST_ENV}")
 
+# Fuzz tests of the input readers (scene, particle CSV, LAMMPS data): thousands of mutated files in process, and a
+# few dozen through the executable. Seeded (RHEODEM_FUZZ_SEED, RHEODEM_FUZZ_CASE): see test_fuzz_inputs.cpp.
+add_executable(rheodem_fuzz_tests test_main.cpp test_fuzz_inputs.cpp)
+target_link_libraries(rheodem_fuzz_tests PRIVATE rheodem::io Catch2::Catch2 rheodem_warnings)
+target_compile_definitions(rheodem_fuzz_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  RHEODEM_EXECUTABLE="$<TARGET_FILE:rheodem>" RHEODEM_TEST_WORKDIR="${CMAKE_CURRENT_BINARY_DIR}/work"
+  RHEODEM_MPIEXEC="${MPIEXEC_EXECUTABLE}")
+add_dependencies(rheodem_fuzz_tests rheodem)
+catch_discover_tests(rheodem_fuzz_tests TEST_PREFIX "fuzz: " PROPERTIES LABELS fuzz TIMEOUT 300
+                     ENVIRONMENT "${RHEODEM_TEST_ENV}")
+
 # MPI tests: the same binary under mpiexec at 1, 2, 3 and 4 ranks (oversubscribed on 2 cores); the test main
 # reduces pass/fail over all ranks.
 add_executable(rheodem_mpi_tests test_main_mpi.cpp test_mpi.cpp)
