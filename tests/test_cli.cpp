@@ -291,3 +291,21 @@ TEST_CASE("on two ranks a preflight error ends both with one message and exit 2"
   CHECK(count_of(r.err, "rheodem: error:") == 1);
   CHECK_THAT(r.err, Contains("is a regular file, not a directory"));
 }
+
+TEST_CASE("a random packing beyond the memory is refused at once, with the estimate and the limit", "[cli]") {
+  const auto dir = test::work_dir("cli-memory");
+  // ulimit -v 2 GB: RLIMIT_AS is one of the limits the estimate is compared with (the machine's memory another).
+  const std::string cmd = "bash -c \"ulimit -v 2000000 && '" + std::string(RHEODEM_EXECUTABLE) + "' run " + scene() +
+                          " --set particles.count=5000000 --out '" + (dir / "out").string() + "'\" 2> '" +
+                          (dir / "stderr.txt").string() + "'";
+  const auto start = std::chrono::steady_clock::now();
+  const int status = std::system(cmd.c_str());
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const std::string err = test::slurp(dir / "stderr.txt");
+  INFO(err);
+  CHECK(WEXITSTATUS(status) == 2);
+  CHECK_THAT(err, Contains("5000000 particles need about") && Contains("GB of memory per process") &&
+                      Contains("RLIMIT_AS (ulimit -v)"));
+  CHECK(seconds < 10.0);  // no packing made: about half a second, MPI start-up included
+  CHECK_FALSE(std::filesystem::exists(dir / "out"));
+}
