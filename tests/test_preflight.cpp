@@ -8,6 +8,8 @@
 #include <string>
 
 #include "analysis/Rheology.hpp"
+#include "core/Box.hpp"
+#include "core/Random.hpp"
 #include "io/InitialFile.hpp"
 #include "io/LammpsData.hpp"
 #include "io/ParticleCsv.hpp"
@@ -111,6 +113,35 @@ TEST_CASE("initial.file: overlapping particles are named, also across a tilted p
   CHECK(across.id_i + across.id_j == 5);
   tilted.strain = 0.0;  // without the tilt they are 2.7 apart in x: no overlap
   CHECK(io::largest_overlap(tilted, 0.1).fraction == 0.0);
+}
+
+TEST_CASE("initial.file: the overlap search finds the brute-force largest overlap in a tilted cell", "[preflight]") {
+  core::Random rng(7);
+  for (const double strain : {0.0, 0.3, -0.44}) {  // |strain Ly| <= Lx / 2 = 4
+    io::InitialParticles initial;
+    initial.lengths = {8, 9, 10};
+    initial.strain = strain;
+    const core::Box box(initial.lengths, 0.0, strain);
+    for (std::int64_t id = 0; id < 150; ++id) {
+      const core::Vec3 s{rng.uniform(), rng.uniform(), rng.uniform()};
+      initial.particles.push_back({id, rng.uniform() < 0.3 ? 1.4 : 1.0, box.from_fractional(s), {}, {}});
+    }
+    double expect = 0.0;  // over the images -1 … 1 on each axis (enough: every edge exceeds two diameters)
+    for (std::size_t i = 0; i < initial.particles.size(); ++i)
+      for (std::size_t j = i + 1; j < initial.particles.size(); ++j)
+        for (int a = -1; a <= 1; ++a)
+          for (int b = -1; b <= 1; ++b)
+            for (int c = -1; c <= 1; ++c) {
+              const auto& p = initial.particles[i];
+              const auto& q = initial.particles[j];
+              const core::Vec3 d = q.position + box.image_shift({a, b, c}) - p.position;
+              const double sum = p.diameter + q.diameter;
+              expect = std::max(expect, (0.5 * sum - norm(d)) * sum / (p.diameter * q.diameter));
+            }
+    INFO("strain " << strain);
+    REQUIRE(expect > 0.0);
+    CHECK(io::largest_overlap(initial, 1.0).fraction == Approx(expect).epsilon(1e-12));
+  }
 }
 
 TEST_CASE("initial.file: a velocity that outruns the neighbour list at the first step is named", "[preflight]") {

@@ -184,6 +184,58 @@ double unit_wrap(double s) {
 
 }  // namespace
 
+namespace {
+
+/// Particles binned in fractional coordinates of the (tilted) cell.
+struct CellList {
+  std::array<AxisCells, 3> axis;
+  std::vector<core::Vec3> s;                ///< fractional coordinates in [0, 1)
+  std::vector<std::array<int, 3>> coord;    ///< cell of each particle per axis
+  std::vector<std::size_t> start, members;  ///< members[start[c] .. start[c + 1]) lie in cell c
+
+  std::size_t index(int cx, int cy, int cz) const {
+    return (static_cast<std::size_t>(cx) * static_cast<std::size_t>(axis[1].cells) + static_cast<std::size_t>(cy)) *
+               static_cast<std::size_t>(axis[2].cells) +
+           static_cast<std::size_t>(cz);
+  }
+};
+
+/// Two spheres touch only closer than d_max. Cells are slabs between lattice planes at least d_max thick (face
+/// spacing / cells), so touching pairs lie in neighbouring cells whatever the tilt; at most ~8 N cells. An axis too
+/// short for two cells is one cell searched over its images (at most 4 a side: a box that small is refused by the
+/// engine's box check anyway, which is what a miss there would meet).
+CellList bin_particles(const std::vector<core::ParticleState>& ps, const core::Box& box, double d_max) {
+  CellList list;
+  const core::Vec3 spacing = box.face_spacing();
+  const double cap = std::max(1.0, std::floor(std::cbrt(8.0 * static_cast<double>(ps.size()))));
+  for (std::size_t a = 0; a < 3; ++a) {
+    list.axis[a].cells = static_cast<int>(std::clamp(std::floor(spacing[static_cast<int>(a)] / d_max), 1.0, cap));
+    list.axis[a].images = std::clamp(static_cast<int>(std::ceil(d_max / spacing[static_cast<int>(a)])), 1, 4);
+  }
+  const std::size_t n_cells = list.index(list.axis[0].cells - 1, list.axis[1].cells - 1, list.axis[2].cells - 1) + 1;
+  list.s.resize(ps.size());
+  list.coord.resize(ps.size());
+  list.start.assign(n_cells + 1, 0);
+  std::vector<std::size_t> cell_of(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) {
+    const core::Vec3 f = box.to_fractional(ps[i].position);
+    for (std::size_t a = 0; a < 3; ++a) {
+      const int n = list.axis[a].cells;
+      list.s[i][static_cast<int>(a)] = unit_wrap(f[static_cast<int>(a)]);
+      list.coord[i][a] = std::min(static_cast<int>(list.s[i][static_cast<int>(a)] * n), n - 1);
+    }
+    cell_of[i] = list.index(list.coord[i][0], list.coord[i][1], list.coord[i][2]);
+    ++list.start[cell_of[i] + 1];
+  }
+  for (std::size_t c = 0; c < n_cells; ++c) list.start[c + 1] += list.start[c];
+  std::vector<std::size_t> fill(list.start.begin(), list.start.end() - 1);
+  list.members.resize(ps.size());
+  for (std::size_t i = 0; i < ps.size(); ++i) list.members[fill[cell_of[i]]++] = i;
+  return list;
+}
+
+}  // namespace
+
 WorstOverlap largest_overlap(const InitialParticles& initial, double limit) {
   const auto& ps = initial.particles;
   WorstOverlap worst;
@@ -191,63 +243,26 @@ WorstOverlap largest_overlap(const InitialParticles& initial, double limit) {
   const core::Box box(initial.lengths, 0.0, initial.strain);
   double d_max = 0.0;
   for (const auto& p : ps) d_max = std::max(d_max, p.diameter);
-  // Two spheres touch only closer than d_max. Cells are slabs between lattice planes at least d_max thick (face
-  // spacing / cells), so touching pairs lie in neighbouring cells whatever the tilt; at most ~8 N cells. An axis too
-  // short for two cells is one cell searched over its images (at most 4 a side: a box that small is refused by the
-  // engine's box check anyway, which is what a miss there would meet).
-  const core::Vec3 spacing = box.face_spacing();
-  const double cap = std::max(1.0, std::floor(std::cbrt(8.0 * static_cast<double>(ps.size()))));
-  std::array<AxisCells, 3> axis;
-  for (int a = 0; a < 3; ++a) {
-    const double fit = std::floor(spacing[a] / d_max);
-    auto& ax = axis[static_cast<std::size_t>(a)];
-    ax.cells = static_cast<int>(std::clamp(fit, 1.0, cap));
-    ax.images = std::clamp(static_cast<int>(std::ceil(d_max / spacing[a])), 1, 4);
-  }
-  const auto n_cells = static_cast<std::size_t>(axis[0].cells) * static_cast<std::size_t>(axis[1].cells) *
-                       static_cast<std::size_t>(axis[2].cells);
-  std::vector<core::Vec3> s(ps.size());
-  std::vector<std::size_t> cell_of(ps.size()), start(n_cells + 1, 0), order(ps.size());
-  auto cell_index = [&](int cx, int cy, int cz) {
-    return (static_cast<std::size_t>(cx) * static_cast<std::size_t>(axis[1].cells) + static_cast<std::size_t>(cy)) *
-               static_cast<std::size_t>(axis[2].cells) +
-           static_cast<std::size_t>(cz);
-  };
-  std::vector<std::array<int, 3>> coord(ps.size());
-  for (std::size_t i = 0; i < ps.size(); ++i) {
-    const core::Vec3 f = box.to_fractional(ps[i].position);
-    for (int a = 0; a < 3; ++a) {
-      s[i][a] = unit_wrap(f[a]);
-      const int n = axis[static_cast<std::size_t>(a)].cells;
-      coord[i][static_cast<std::size_t>(a)] = std::min(static_cast<int>(s[i][a] * n), n - 1);
-    }
-    cell_of[i] = cell_index(coord[i][0], coord[i][1], coord[i][2]);
-    ++start[cell_of[i] + 1];
-  }
-  for (std::size_t c = 0; c < n_cells; ++c) start[c + 1] += start[c];
-  std::vector<std::size_t> fill(start.begin(), start.end() - 1);
-  for (std::size_t i = 0; i < ps.size(); ++i) order[fill[cell_of[i]]++] = i;
-
+  const CellList cells = bin_particles(ps, box, d_max);
   const core::Vec3& L = initial.lengths;
   const double tilt = box.tilt();
   std::array<std::array<std::pair<int, int>, 9>, 3> st{};
   for (std::size_t i = 0; i < ps.size(); ++i) {
     int m[3];
-    for (int a = 0; a < 3; ++a)
-      m[a] = axis[static_cast<std::size_t>(a)].stencil(coord[i][static_cast<std::size_t>(a)],
-                                                       st[static_cast<std::size_t>(a)]);
+    for (std::size_t a = 0; a < 3; ++a) m[a] = cells.axis[a].stencil(cells.coord[i][a], st[a]);
     for (int bx = 0; bx < m[0]; ++bx)
       for (int by = 0; by < m[1]; ++by)
         for (int bz = 0; bz < m[2]; ++bz) {
           const auto [cx, ix] = st[0][static_cast<std::size_t>(bx)];
           const auto [cy, iy] = st[1][static_cast<std::size_t>(by)];
           const auto [cz, iz] = st[2][static_cast<std::size_t>(bz)];
-          const std::size_t c = cell_index(cx, cy, cz);
-          for (std::size_t k = start[c]; k < start[c + 1]; ++k) {
-            const std::size_t j = order[k];
+          const std::size_t c = cells.index(cx, cy, cz);
+          for (std::size_t k = cells.start[c]; k < cells.start[c + 1]; ++k) {
+            const std::size_t j = cells.members[k];
             if (j <= i) continue;  // each pair once, from its lower index, under each image
-            const double dsx = s[j].x + ix - s[i].x, dsy = s[j].y + iy - s[i].y, dsz = s[j].z + iz - s[i].z;
-            const core::Vec3 d{L.x * dsx + tilt * dsy, L.y * dsy, L.z * dsz};
+            const core::Vec3 ds{cells.s[j].x + ix - cells.s[i].x, cells.s[j].y + iy - cells.s[i].y,
+                                cells.s[j].z + iz - cells.s[i].z};
+            const core::Vec3 d{L.x * ds.x + tilt * ds.y, L.y * ds.y, L.z * ds.z};
             const double di = ps[i].diameter, dj = ps[j].diameter;
             const double fraction = (0.5 * (di + dj) - norm(d)) * (di + dj) / (di * dj);
             if (fraction > limit) ++worst.pairs_beyond;
