@@ -225,6 +225,10 @@ TEST_CASE("memory: the estimate grows with N and is compared with what the proce
   REQUIRE(budget);
   CHECK(budget->bytes > 100'000'000u);
   CHECK(io::format_bytes(1.72e12) == "1.72 TB");
+  // The largest count TOML holds: the estimate saturates instead of overflowing its conversion.
+  CHECK(io::estimated_bytes_per_process(9'223'372'036'854'775'807ull, s, 1) == 10'000'000'000'000'000'000ull);
+  CHECK_THROWS_WITH(io::parse_scene(kSheared, "s.toml", {"particles.count=9223372036854775807"}),
+                    Contains("must be an integer in [2, 1e8]"));
 }
 
 TEST_CASE("the output directory: a path under a regular file, a regular file, and a good one", "[preflight]") {

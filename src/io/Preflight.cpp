@@ -160,7 +160,8 @@ std::uint64_t estimated_bytes_per_process(std::uint64_t particles, const Scene& 
   const double n = static_cast<double>(particles);
   const double local = ranks > 1 ? 2.0 * n / ranks : 1.25 * n;
   const double pairs = pairs_per_particle(scene, std::min(scene.phi, 0.74));
-  return static_cast<std::uint64_t>(n * kInitialStateBytes + local * (kLocalParticleBytes + kPairBytes * pairs));
+  const double bytes = n * kInitialStateBytes + local * (kLocalParticleBytes + kPairBytes * pairs);
+  return static_cast<std::uint64_t>(std::min(bytes, 1e19));  // a count of 2^63 must not overflow the conversion
 }
 
 std::optional<MemoryBudget> memory_budget(int ranks_on_node) {
