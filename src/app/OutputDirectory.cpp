@@ -1,7 +1,5 @@
 #include "app/OutputDirectory.hpp"
 
-#include <unistd.h>
-
 #include <filesystem>
 #include <stdexcept>
 #include <system_error>
@@ -29,23 +27,6 @@ bool same_file(const fs::path& a, const fs::path& b) {
   return fs::exists(a, ec) && fs::exists(b, ec) && fs::equivalent(a, b, ec);
 }
 
-/// Why `dir` cannot hold a run's files ("" when it can): it must be a writable directory, or creatable.
-std::string unusable_directory(const fs::path& dir) {
-  std::error_code ec;
-  fs::path existing = dir;
-  while (!existing.empty() && !fs::exists(existing, ec)) existing = existing.parent_path();
-  if (existing.empty()) existing = ".";
-  if (!fs::is_directory(existing, ec)) {
-    return existing == dir ? in_quotes(dir) + " is a file, not a directory"
-                           : in_quotes(dir) + " cannot be created: " + in_quotes(existing) + " is not a directory";
-  }
-  if (::access(existing.c_str(), W_OK | X_OK) != 0) {
-    return existing == dir ? in_quotes(dir) + " is not writable"
-                           : in_quotes(dir) + " cannot be created: " + in_quotes(existing) + " is not writable";
-  }
-  return {};
-}
-
 }  // namespace
 
 const std::vector<std::string>& run_output_names() {
@@ -66,10 +47,8 @@ bool OutputPlan::continues_in_place() const {
   return fs::equivalent(checkpoint_dir.empty() ? fs::path(".") : checkpoint_dir, dir.empty() ? "." : dir, ec);
 }
 
-std::string output_directory_problem(const OutputPlan& plan) {
+std::string output_directory_conflict(const OutputPlan& plan) {
   const fs::path dir = plan.dir.empty() ? fs::path(".") : fs::path(plan.dir);
-  if (std::string problem = unusable_directory(dir); !problem.empty())
-    return "--out: " + problem + "; choose another output directory";
   const bool in_place = plan.continues_in_place();
   std::string held;
   for (const auto& name : run_output_names()) {

@@ -26,9 +26,9 @@ struct OutputPlan {
   bool continues_in_place() const;
 };
 
-/// Why the run may not use `plan.dir` (not a directory, not writable, another run's results, one of its inputs
-/// among the outputs), with what to do instead; "" when it may. Touches nothing.
-std::string output_directory_problem(const OutputPlan& plan);
+/// Why the run may not use `plan.dir` (another run's results, one of its inputs among the outputs), with what to do
+/// instead; "" when it may. Touches nothing. (That the directory can be written at all is io::check_before_run's.)
+std::string output_directory_conflict(const OutputPlan& plan);
 
 /// Creates the directory and removes what the run replaces: every earlier result (--overwrite), or for a run
 /// continued in place only the files a killed run may have left half-written. Throws std::runtime_error naming the

@@ -22,6 +22,7 @@
 #include "io/Checkpoint.hpp"
 #include "io/LammpsData.hpp"
 #include "io/ParticleCsv.hpp"
+#include "io/Preflight.hpp"
 #include "io/RunFile.hpp"
 #include "io/RunOutput.hpp"
 #include "io/Scene.hpp"
@@ -292,15 +293,16 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   auto path = [&](const char* name) {
     return (std::filesystem::path(out_dir.empty() ? "." : out_dir) / name).string();
   };
-  // The directory is vetted before the initial state is made (a packing may take minutes) and cleared only once
-  // the input has passed every check below.
+  io::check_before_run(scene, out_dir, resuming, mpi.comm());  // output directory, memory, initial state (exit 2)
+  // Earlier results and the run's own inputs are protected before the initial state is made (a packing may take
+  // minutes); the directory is cleared only once the input has passed every check below.
   OutputPlan output_plan;
   output_plan.dir = out_dir;
   output_plan.overwrite = options.overwrite;
   output_plan.continued_checkpoint = options.restart;
   for (const std::string& input : {options.scene, scene.initial_file, options.restart})
     if (!input.empty()) output_plan.inputs.push_back(input);
-  if (const std::string problem = comm::broadcast(mpi.comm(), root ? output_directory_problem(output_plan) : "");
+  if (const std::string problem = comm::broadcast(mpi.comm(), root ? output_directory_conflict(output_plan) : "");
       !problem.empty())
     throw io::SceneError(problem);
 
@@ -377,6 +379,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   }
   const auto n_steps = static_cast<std::int64_t>(wanted_steps);
   const SteadyStop steady_stop(scene, params.shear_rate * params.dt);
+  io::check_run_length(scene, n_steps, params.dt);  // discard_steps / discard_strain against the run length
 
   // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
   // ranks fail it together.
