@@ -380,7 +380,6 @@ void check_stopping(Scene& s) {
                      ") must be smaller than run.max_strain (" + std::to_string(*s.max_strain) + ")");
 }
 
-
 /// Where each given key came from: the scene file (`source`) or an override ("--set key").
 using GivenKeys = std::map<std::string, std::pair<toml::value, std::string>>;
 
