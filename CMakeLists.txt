@@ -21,6 +21,7 @@ find_package(MPI REQUIRED COMPONENTS CXX)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(toml11 REQUIRED CONFIG)
+find_package(nlohmann_json 3 REQUIRED CONFIG)  # Debian nlohmann-json3-dev: reading summaries and manifests
 set(HDF5_PREFER_PARALLEL ON)
 find_package(HDF5 REQUIRED COMPONENTS C)
 if(NOT HDF5_IS_PARALLEL)
@@ -63,7 +64,8 @@ add_library(rheodem_analysis STATIC
   src/analysis/BlockAverage.cpp
   src/analysis/Rheology.cpp
   src/analysis/Microstructure.cpp
-  src/analysis/Regime.cpp)
+  src/analysis/Regime.cpp
+  src/analysis/Ensemble.cpp)
 target_link_libraries(rheodem_analysis PUBLIC rheodem::core PRIVATE rheodem_warnings Eigen3::Eigen)
 add_library(rheodem::analysis ALIAS rheodem_analysis)
 
@@ -75,16 +77,22 @@ add_library(rheodem_io STATIC
   src/io/Hdf5.cpp
   src/io/RunFile.cpp
   src/io/Checkpoint.cpp
-  src/io/Xdmf.cpp)
+  src/io/Xdmf.cpp
+  src/io/Expression.cpp
+  src/io/Sweep.cpp
+  src/io/Manifest.cpp)
 # hdf5.h includes mpi.h, which the HDF5 target does not carry: always together with MPI::MPI_CXX.
 target_link_libraries(rheodem_io PUBLIC rheodem::core rheodem::comm rheodem::analysis MPI::MPI_CXX HDF5::HDF5
-                                 PRIVATE rheodem_warnings toml11::toml11)
+                                 PRIVATE rheodem_warnings toml11::toml11 nlohmann_json::nlohmann_json)
 target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION}")
 add_library(rheodem::io ALIAS rheodem_io)
 
-add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp)
+add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/ExportCommand.cpp src/app/AnalyzeCommand.cpp
+  src/app/Process.cpp src/app/CampaignTask.cpp src/app/CampaignStatus.cpp src/app/CampaignRunner.cpp
+  src/app/SlurmScript.cpp src/app/SweepCommand.cpp src/app/CollectCommand.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
+target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 nlohmann_json::nlohmann_json
+                                      rheodem_warnings)
 # The analyze command runs scripts/plot_analysis.py from the source tree.
 target_compile_definitions(rheodem PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 

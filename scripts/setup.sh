@@ -6,8 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(g++ cmake make pkg-config libopenmpi-dev openmpi-bin libeigen3-dev libhdf5-openmpi-dev hdf5-tools
-          libmetis-dev catch2 libcli11-dev libtoml11-dev python3-h5py python3-matplotlib python3-numpy clang-format
-          lammps)
+          libmetis-dev catch2 libcli11-dev libtoml11-dev nlohmann-json3-dev python3-h5py python3-matplotlib
+          python3-numpy clang-format lammps slurm-wlm munge)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

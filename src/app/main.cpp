@@ -1,19 +1,64 @@
 // rheodem command line: `rheodem run SCENE.toml [--set section.key=value]... [--out DIR]`,
 // `rheodem run --restart DIR/checkpoint.h5 [--set ...]`, `rheodem keys`,
 // `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`, `rheodem analyze RUN.h5 [--from-strain S] [--out
-// DIR]`.
+// DIR]`, `rheodem sweep SWEEP.toml|DIR ...` (campaigns: app/SweepCommand.hpp), `rheodem collect DIR`.
 #include <CLI/CLI.hpp>
 #include <iostream>
+#include <optional>
+#include <string_view>
 
 #include "app/AnalyzeCommand.hpp"
+#include "app/CollectCommand.hpp"
 #include "app/ExportCommand.hpp"
 #include "app/RunCommand.hpp"
+#include "app/SweepCommand.hpp"
 #include "comm/MpiContext.hpp"
 #include "core/Simulation.hpp"
 #include "io/Scene.hpp"
 
+namespace {
+
+/// `rheodem sweep` options (app/SweepCommand.hpp).
+CLI::App* add_sweep_command(CLI::App& cli, rheodem::app::SweepOptions& o, std::size_t& task) {
+  auto* cmd = cli.add_subcommand("sweep", "expand a sweep file into a campaign of runs; run, submit or follow it");
+  cmd->add_option("input", o.input, "sweep file (TOML) or campaign directory")->required();
+  cmd->add_option("--out", o.out, "campaign directory for a sweep file (default sweeps/<sweep name>)");
+  cmd->add_flag("--run", o.run, "run the campaign here, resuming where it stopped");
+  cmd->add_option("--workers", o.workers, "runs at a time with --run (1)");
+  cmd->add_option("--ranks", o.ranks, "MPI ranks of each run (1: the binary itself, no launcher)");
+  cmd->add_option("--launcher", o.launcher,
+                  "command before `rheodem run` for --ranks > 1, {ranks} replaced (default \"mpiexec --bind-to none "
+                  "-n {ranks}\", under Slurm \"mpirun -n {ranks}\")");
+  cmd->add_flag("--retry-failed", o.retry_failed, "with --run: run failed runs again");
+  cmd->add_flag("--status", o.status, "done / running / failed / pending runs, wall time, ETA");
+  cmd->add_flag("--all", o.status_all, "with --status: a line per run");
+  cmd->add_option("--run-task", task, "run one manifest row (what each Slurm array task does)");
+  cmd->add_flag("--slurm", o.slurm, "write DIR/array.sbatch, a Slurm job array of the runs not done");
+  cmd->add_flag("--submit", o.slurm_options.submit, "with --slurm: submit it with sbatch");
+  cmd->add_option("--throttle", o.slurm_options.throttle, "with --slurm: at most this many tasks at a time (%K)");
+  cmd->add_option("--partition", o.slurm_options.partition, "with --slurm: #SBATCH --partition");
+  cmd->add_option("--account", o.slurm_options.account, "with --slurm: #SBATCH --account");
+  cmd->add_option("--time", o.slurm_options.time, "with --slurm: #SBATCH --time, e.g. 04:00:00");
+  cmd->add_option("--signal-seconds", o.slurm_options.signal_seconds,
+                  "with --slurm: USR1 (checkpoint, requeue) this many seconds before the time limit (120)");
+  cmd->add_option("--sbatch", o.slurm_options.sbatch_options, "with --slurm: a further #SBATCH option (repeatable)");
+  return cmd;
+}
+
+/// Campaign commands start (or read) runs and never join MPI themselves: a runner that called MPI_Init would pass
+/// its MPI environment to the mpiexec and one-rank runs it starts.
+bool is_campaign_command(int argc, char** argv) {
+  if (argc < 2) return false;
+  const std::string_view command = argv[1];
+  return command == "sweep" || command == "collect";
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
-  rheodem::comm::MpiContext mpi(argc, argv);
+  std::optional<rheodem::comm::MpiContext> mpi_context;
+  if (!is_campaign_command(argc, argv)) mpi_context.emplace(argc, argv);
+  const int rank = mpi_context ? mpi_context->rank() : 0;
   CLI::App cli{"rheodem: discrete element rheology of dense non-Brownian suspensions"};
   cli.require_subcommand(1);
   rheodem::app::RunOptions run;
@@ -43,24 +88,37 @@ int main(int argc, char** argv) {
   analyze_cmd->add_option("--cell", analyze.cell, "cell of the velocity-correlation grid, in d (0.5)");
   analyze_cmd->add_option("--bin", analyze.bin, "bin width of c(r), in d (0.5)");
   analyze_cmd->add_flag("!--no-plots", analyze.plots, "do not run scripts/plot_analysis.py");
+  rheodem::app::SweepOptions sweep;
+  std::size_t sweep_task = 0;
+  auto* sweep_cmd = add_sweep_command(cli, sweep, sweep_task);
+  rheodem::app::CollectOptions collect;
+  auto* collect_cmd =
+      cli.add_subcommand("collect", "the ensemble flow curve of a campaign: flow_curve.csv/.json, runs.csv");
+  collect_cmd->add_option("dir", collect.dir, "campaign directory (written by rheodem sweep)")->required();
+  collect_cmd->add_flag("--steady-only", collect.steady_only, "leave out runs that did not reach a steady state");
 
   int code = 0;
   try {
     cli.parse(argc, argv);
-    if (cli.got_subcommand("keys")) {
-      if (mpi.rank() == 0) std::cout << rheodem::io::describe_keys();
+    if (cli.got_subcommand("sweep")) {
+      if (sweep_cmd->get_option("--run-task")->count() > 0) sweep.run_task = sweep_task;
+      code = rheodem::app::sweep_command(sweep);
+    } else if (cli.got_subcommand("collect")) {
+      code = rheodem::app::collect_command(collect);
+    } else if (cli.got_subcommand("keys")) {
+      if (rank == 0) std::cout << rheodem::io::describe_keys();
     } else if (cli.got_subcommand("analyze")) {
       if (from_option->count() > 0) analyze.from_strain = from_strain;
-      code = rheodem::app::analyze_command(analyze, mpi);
+      code = rheodem::app::analyze_command(analyze, *mpi_context);
     } else if (cli.got_subcommand("export")) {
-      code = rheodem::app::export_command(exported, mpi);
+      code = rheodem::app::export_command(exported, *mpi_context);
     } else {
-      code = rheodem::app::run_command(run, mpi);
+      code = rheodem::app::run_command(run, *mpi_context);
     }
   } catch (const CLI::ParseError& e) {
-    code = mpi.rank() == 0 ? cli.exit(e) : e.get_exit_code();
+    code = rank == 0 ? cli.exit(e) : e.get_exit_code();
   } catch (const rheodem::io::SceneError& e) {
-    if (mpi.rank() == 0) std::cerr << "rheodem: error: " << e.what() << std::endl;
+    if (rank == 0) std::cerr << "rheodem: error: " << e.what() << std::endl;
     code = 2;
   } catch (const rheodem::core::InstabilityError& e) {
     if (e.reporter())
@@ -71,7 +129,7 @@ int main(int argc, char** argv) {
     std::cerr << "rheodem: error: " << e.what() << std::endl;
     code = 1;
     // An error that only some ranks see must not leave the others waiting in a collective.
-    if (mpi.size() > 1) MPI_Abort(mpi.comm(), code);
+    if (mpi_context && mpi_context->size() > 1) MPI_Abort(mpi_context->comm(), code);
   }
   return code;
 }

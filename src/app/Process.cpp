@@ -1,0 +1,159 @@
+#include "app/Process.hpp"
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <csignal>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace rheodem::app {
+
+RunLock::RunLock(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error("cannot open the lock file '" + path + "': " + std::strerror(errno));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    ::close(fd);
+    return;
+  }
+  fd_ = fd;
+}
+
+RunLock::~RunLock() {
+  release();
+}
+
+RunLock::RunLock(RunLock&& other) noexcept : fd_(other.fd_) {
+  other.fd_ = -1;
+}
+
+RunLock& RunLock::operator=(RunLock&& other) noexcept {
+  if (this != &other) {
+    release();
+    fd_ = other.fd_;
+    other.fd_ = -1;
+  }
+  return *this;
+}
+
+void RunLock::release() {
+  if (fd_ >= 0) ::close(fd_);  // the lock goes with the last descriptor (a finished child held the other)
+  fd_ = -1;
+}
+
+bool lock_is_held(const std::string& path) {
+  if (!std::filesystem::exists(path)) return false;
+  return !RunLock(path).held();
+}
+
+pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd) {
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  const int log_fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+  if (log_fd < 0) throw std::runtime_error("cannot write the log '" + log + "': " + std::strerror(errno));
+  const pid_t pid = ::fork();
+  if (pid < 0) {
+    ::close(log_fd);
+    throw std::runtime_error(std::string("fork failed: ") + std::strerror(errno));
+  }
+  if (pid == 0) {
+    // Own process group: a Ctrl-C at the terminal reaches the runner only, which stops each run the way its launcher
+    // needs (a second signal would kill a run before its checkpoint).
+    ::setpgid(0, 0);
+    const int null_fd = ::open("/dev/null", O_RDONLY);
+    ::dup2(null_fd, 0);
+    ::dup2(log_fd, 1);
+    ::dup2(log_fd, 2);
+    if (inherit_fd >= 0) ::fcntl(inherit_fd, F_SETFD, 0);  // the run holds its lock for as long as it lives
+    ::execvp(args[0], args.data());
+    const std::string why = "rheodem sweep: cannot start " + argv[0] + ": " + std::strerror(errno) + "\n";
+    (void)!::write(2, why.c_str(), why.size());
+    ::_exit(127);
+  }
+  ::close(log_fd);
+  return pid;
+}
+
+namespace {
+volatile std::sig_atomic_t g_stop_count = 0;
+double g_first_stop = 0.0;  // written once, by the first handler call, before g_stop_count is raised
+
+extern "C" void record_stop(int) {
+  if (g_stop_count == 0) g_first_stop = steady_seconds();
+  g_stop_count = g_stop_count + 1;
+}
+}  // namespace
+
+void install_stop_requests() {
+  struct sigaction action {};
+  action.sa_handler = record_stop;
+  sigemptyset(&action.sa_mask);
+  action.sa_flags = SA_RESTART;
+  for (const int s : {SIGTERM, SIGINT, SIGUSR1}) sigaction(s, &action, nullptr);
+}
+
+StopRequests stop_requests() {
+  return {static_cast<int>(g_stop_count), g_first_stop};
+}
+
+double steady_seconds() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+double unix_seconds() {
+  return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+}
+
+namespace {
+/// A signal mask line of /proc/PID/status ("SigCgt:\t0000000000004a02"), as bits.
+unsigned long long status_mask(const std::string& status, const std::string& field) {
+  const auto at = status.find(field + ":");
+  if (at == std::string::npos) return 0;
+  return std::stoull(status.substr(at + field.size() + 1), nullptr, 16);
+}
+}  // namespace
+
+bool run_knows_to_stop(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/status");
+  if (!in) return true;  // gone: nothing to tell
+  std::stringstream s;
+  s << in.rdbuf();
+  const std::string status = s.str();
+  const unsigned long long stop_bits = (1ull << (SIGTERM - 1)) | (1ull << (SIGINT - 1)) | (1ull << (SIGUSR1 - 1));
+  const unsigned long long pending = status_mask(status, "SigPnd") | status_mask(status, "ShdPnd");
+  const unsigned long long caught = status_mask(status, "SigCgt") & stop_bits;
+  if (pending & stop_bits) return true;
+  // All three caught: the run waits for its first request. None: it has not reached its step loop yet.
+  return caught != stop_bits && caught != 0;
+}
+
+std::string describe_wait_status(int status) {
+  if (WIFEXITED(status)) return "exited with status " + std::to_string(WEXITSTATUS(status));
+  if (WIFSIGNALED(status)) {
+    const int s = WTERMSIG(status);
+    const char* name = s == SIGKILL ? "SIGKILL" : s == SIGTERM ? "SIGTERM" : s == SIGSEGV ? "SIGSEGV" : nullptr;
+    return "killed by " + (name ? std::string(name) : "signal " + std::to_string(s));
+  }
+  return "ended with wait status " + std::to_string(status);
+}
+
+std::string host_name() {
+  char buffer[256] = {};
+  ::gethostname(buffer, sizeof buffer - 1);
+  std::string name = buffer;
+  return name.substr(0, name.find('.'));
+}
+
+std::string self_executable() {
+  return std::filesystem::canonical("/proc/self/exe").string();
+}
+
+}  // namespace rheodem::app
