@@ -12,7 +12,9 @@ add_executable(rheodem_unit_tests
   test_scene.cpp
   test_lammps_data.cpp
   test_block_average.cpp
-  test_microstructure.cpp)
+  test_microstructure.cpp
+  test_sweep.cpp
+  test_ensemble.cpp)
 target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 Eigen3::Eigen rheodem_warnings)
 target_compile_definitions(rheodem_unit_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(rheodem_unit_tests TEST_PREFIX "unit: " PROPERTIES LABELS unit)
@@ -80,3 +82,13 @@ add_test(NAME "analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with r
                  ${CMAKE_CURRENT_BINARY_DIR}/work/analyze)
 set_tests_properties("analysis: rheodem analyze on 1, 2 and 3 ranks, consistency with run.h5, error cases"
                      PROPERTIES LABELS "analysis;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
+# Campaigns: `rheodem sweep` (bad sweep files; a local campaign on 1 and 2 workers, SIGKILLed and resumed, equal to an
+# uninterrupted one; a failing run; runs on 2 ranks) and `rheodem collect` (the ensemble arithmetic by hand).
+foreach(part IN ITEMS bad-sweeps ensemble local)
+  add_test(NAME "campaign: ${part}"
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/campaign/test_campaign.py $<TARGET_FILE:rheodem>
+                   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/campaign-${part} ${part})
+  set_tests_properties("campaign: ${part}" PROPERTIES LABELS campaign ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+endforeach()
+set_tests_properties("campaign: local" PROPERTIES PROCESSORS 2)

@@ -33,6 +33,14 @@ constexpr const char* kErrorFormula =
 /// Summary scalars that describe the state point (averaged over its realisations in the flow curve).
 const std::vector<std::string> kScalars = {"phi", "gammadot_hat", "eta_hat", "St", "N"};
 
+/// `v` to 12 significant digits.
+double tidy(double v) {
+  if (!std::isfinite(v)) return v;
+  char buffer[40];
+  std::snprintf(buffer, sizeof buffer, "%.12g", v);
+  return std::strtod(buffer, nullptr);
+}
+
 struct RunData {
   const io::ManifestRun* run = nullptr;
   RunState state = RunState::Pending;
@@ -175,7 +183,9 @@ std::vector<PointData> points_of(const io::Manifest& m, const std::vector<RunDat
       std::size_t n = 0;
       for (const RunData* d : p.included)
         if (d->scalars.count(key)) sum += d->scalars.at(key), ++n;
-      if (n > 0) p.scalars[key] = sum / static_cast<double>(n);
+      // To 12 digits: these describe the state point, and their last bits depend on summation order (a continued
+      // run sums the particle volumes of phi in another order than the uninterrupted one).
+      if (n > 0) p.scalars[key] = tidy(sum / static_cast<double>(n));
     }
   }
   return points;
@@ -293,7 +303,7 @@ void write_runs_csv(const fs::path& path, const io::Manifest& m, const std::vect
     out << ',' << (r.seed ? std::to_string(*r.seed) : "") << ',' << state_name(d.state) << ','
         << (d.included ? "yes" : "no") << ',' << (d.steady ? (*d.steady ? "yes" : "no") : "") << ',' << d.stopping_mode
         << ',' << number(d.wall_seconds);
-    for (const auto& s : scalars) out << ',' << (d.scalars.count(s) ? number(d.scalars.at(s)) : "");
+    for (const auto& s : scalars) out << ',' << (d.scalars.count(s) ? number(tidy(d.scalars.at(s))) : "");
     for (const auto& n : names) {
       const auto it =
           std::find_if(d.quantities.begin(), d.quantities.end(), [&](const auto& q) { return q.first == n; });
