@@ -92,3 +92,13 @@ foreach(part IN ITEMS bad-sweeps ensemble local)
   set_tests_properties("campaign: ${part}" PROPERTIES LABELS campaign ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
 endforeach()
 set_tests_properties("campaign: local" PROPERTIES PROCESSORS 2)
+
+# A real Slurm (slurm-wlm and munge from scripts/setup.sh), private to the test: a 4-task array of tiny runs, two of
+# them sent SIGTERM mid-run with scancel (--full and --batch), each checkpointed, requeued and finished; then collect.
+# Skipped (exit 77) when not root.
+add_test(NAME "slurm: a campaign as a job array, SIGTERM, checkpoint, requeue, collect"
+         COMMAND /bin/bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_array.sh $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/slurm)
+set_tests_properties("slurm: a campaign as a job array, SIGTERM, checkpoint, requeue, collect"
+                     PROPERTIES LABELS slurm PROCESSORS 2 SKIP_RETURN_CODE 77 TIMEOUT 300
+                                ENVIRONMENT "${RHEODEM_TEST_ENV}")
