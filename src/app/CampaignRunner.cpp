@@ -19,6 +19,8 @@ namespace {
 /// theirs within this time and run_knows_to_stop sees it.
 constexpr double kForwardDelay = 0.3;
 constexpr auto kPoll = std::chrono::milliseconds(100);
+/// A stop request this long after the first is a second one, which kills the runs (local runner only).
+constexpr double kSecondRequest = 1.0;
 
 const char* outcome_name(Outcome o) {
   return o == Outcome::Done ? "done" : o == Outcome::Stopped ? "stopped" : "FAILED";
@@ -45,12 +47,14 @@ std::vector<const io::ManifestRun*> runs_to_do(const io::Manifest& m, const Loca
   return todo;
 }
 
-/// Passes a stop request on to the runs once it has settled; a second request kills them.
-void pass_on_stop(std::vector<Attempt>& active, bool& killed) {
+/// Passes a stop request on to the runs once it has settled. With `escalate`, a second request a while after the
+/// first (a second Ctrl-C) kills them; requests that come together (Slurm signalling every process, and the batch
+/// shell passing its signal on) count as one.
+void pass_on_stop(std::vector<Attempt>& active, bool escalate, bool& killed) {
   const StopRequests stop = stop_requests();
   if (stop.count == 0 || steady_seconds() - stop.first_at < kForwardDelay) return;
   for (auto& a : active) request_stop(a);
-  if (stop.count >= 2 && !killed) {
+  if (escalate && stop.count >= 2 && stop.last_at - stop.first_at > kSecondRequest && !killed) {
     for (auto& a : active) ::kill(-a.pid, SIGKILL);  // its process group: the launcher and its ranks
     killed = true;
   }
@@ -80,7 +84,7 @@ int run_local(const io::Manifest& m, const LocalRunOptions& options) {
       else if (why != "done")
         std::cout << "rheodem sweep: skipping " << todo[next - 1]->name << ": " << why << std::endl;
     }
-    pass_on_stop(active, killed);
+    pass_on_stop(active, true, killed);
     if (active.empty() && (stop_requests().count > 0 || next >= todo.size())) break;
     int wait_status = 0;
     for (pid_t pid; (pid = ::waitpid(-1, &wait_status, WNOHANG)) > 0;) {
@@ -142,8 +146,10 @@ int run_task(const io::Manifest& m, std::size_t task, const LaunchOptions& launc
   bool killed = false;
   std::vector<Attempt> active;
   active.push_back(std::move(*attempt));
+  // Under Slurm the job's KillWait SIGKILL is the escalation: a time-limit TERM after the early USR1 must not cut
+  // short the checkpoint the run is writing.
   while (::waitpid(active.front().pid, &wait_status, WNOHANG) == 0) {
-    pass_on_stop(active, killed);
+    pass_on_stop(active, false, killed);
     std::this_thread::sleep_for(kPoll);
   }
   const AttemptResult r = finish_attempt(active.front(), wait_status, active.front().stop_sent);

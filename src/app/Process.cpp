@@ -85,9 +85,12 @@ pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int in
 namespace {
 volatile std::sig_atomic_t g_stop_count = 0;
 double g_first_stop = 0.0;  // written once, by the first handler call, before g_stop_count is raised
+double g_last_stop = 0.0;
 
 extern "C" void record_stop(int) {
-  if (g_stop_count == 0) g_first_stop = steady_seconds();
+  const double now = steady_seconds();  // clock_gettime: async-signal-safe
+  if (g_stop_count == 0) g_first_stop = now;
+  g_last_stop = now;
   g_stop_count = g_stop_count + 1;
 }
 }  // namespace
@@ -101,7 +104,7 @@ void install_stop_requests() {
 }
 
 StopRequests stop_requests() {
-  return {static_cast<int>(g_stop_count), g_first_stop};
+  return {static_cast<int>(g_stop_count), g_first_stop, g_last_stop};
 }
 
 double steady_seconds() {

@@ -45,6 +45,7 @@ pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int in
 struct StopRequests {
   int count = 0;        ///< how many SIGTERM/SIGINT/SIGUSR1 arrived
   double first_at = 0;  ///< steady-clock seconds of the first
+  double last_at = 0;   ///< and of the last
 };
 /// SIGTERM, SIGINT and SIGUSR1 only record a request (the runners decide what to do with it).
 void install_stop_requests();
