@@ -12,6 +12,7 @@ PART is one of
   local        a local campaign on 1 worker (the reference) and on 2 workers, the second SIGKILLed (runner and runs)
                while a run is between checkpoints and then resumed: finished runs are not run again, the killed run
                continues from its checkpoint, and the flow curve and every run's stress.csv equal the reference;
+               the same after a SIGINT to the runner (each run checkpoints and stops once, exit status 75);
                a failing run is recorded with its message while the others finish; --status; runs on 2 ranks.
 Exit status 1 with a list of failures otherwise.
 """
@@ -291,7 +292,32 @@ def local(exe, source, work):
     check("0 to run" in again, f"a third --run ran something:\n{again}")
     rheodem(exe, "collect", camp)
     same_results(ref, camp, "2 workers, SIGKILL, resumed on 1")
+    interrupt_and_resume(exe, sweep, ref, os.path.join(work, "interrupted"))
     failing_and_two_ranks(exe, source, base, work)
+
+
+def interrupt_and_resume(exe, sweep, ref, camp):
+    """SIGINT (a Ctrl-C) to a runner of 2 workers: both runs checkpoint and stop once, the runner exits 75, and the
+    campaign resumed ends as the uninterrupted one."""
+    rheodem(exe, "sweep", sweep, "--out", camp)
+    runner = subprocess.Popen([exe, "sweep", camp, "--run", "--workers", "2"], env=ENV, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    logs = [os.path.join(camp, "runs", n, "log.txt") for n in ("phi=0.5_seed=1", "phi=0.5_seed=2")]
+    deadline = time.time() + 120
+    while time.time() < deadline and not all(os.path.exists(l) and "rheodem: output in" in open(l).read() for l in logs):
+        time.sleep(0.05)
+    time.sleep(0.5)
+    runner.send_signal(signal.SIGINT)
+    out = runner.communicate(timeout=120)[0]
+    check(runner.returncode == 75, f"SIGINT: the runner exited {runner.returncode}, not 75:\n{out}")
+    for name, r in task_records(camp).items():
+        if name.startswith("phi=0.5_"):
+            log = open(os.path.join(camp, "runs", name, "log.txt")).read()
+            check(r["state"] == "stopped" and log.count("rheodem: stopped by SIGTERM") == 1,
+                  f"SIGINT: {name} did not stop once with a checkpoint: {r}\n{log[-1500:]}")
+    rheodem(exe, "sweep", camp, "--run", "--workers", "2")
+    rheodem(exe, "collect", camp)
+    same_results(ref, camp, "SIGINT to the runner, resumed")
 
 
 def failing_and_two_ranks(exe, source, base, work):
