@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -38,11 +40,70 @@ std::string format_seconds(double seconds) {
   return out.str();
 }
 
+namespace {
+
+/// A running run: how long its attempt has run, and the fraction of the attempt's steps done when its log says.
+struct Progress {
+  double elapsed = 0.0;
+  std::optional<double> fraction;
+};
+
+/// The last progress line of the current attempt ("rheodem: step 1200/58050 ...", every run.progress_seconds) and,
+/// for a continued run, its first step ("continuing from ... at step K"), from the end of its log.
+std::optional<double> progress_fraction(const std::filesystem::path& log) {
+  std::ifstream in(log, std::ios::binary);
+  if (!in) return std::nullopt;
+  in.seekg(0, std::ios::end);
+  const std::streamoff size = in.tellg(), tail = std::min<std::streamoff>(size, 16384);
+  in.seekg(size - tail);
+  std::string text(static_cast<std::size_t>(tail), '\0');
+  in.read(text.data(), tail);
+  const auto attempt = text.rfind("==== rheodem sweep: attempt");
+  if (attempt != std::string::npos) text = text.substr(attempt);
+  double first = 0.0, step = 0.0, steps = 0.0;
+  const auto resumed = text.find(" at step ");
+  if (text.find("rheodem: continuing from") != std::string::npos && resumed != std::string::npos)
+    first = std::strtod(text.c_str() + resumed + 9, nullptr);
+  const auto at = text.rfind("rheodem: step ");
+  if (at == std::string::npos || std::sscanf(text.c_str() + at, "rheodem: step %lf/%lf", &step, &steps) != 2)
+    return std::nullopt;
+  if (!(steps > first) || step < first) return std::nullopt;
+  return (step - first) / (steps - first);
+}
+
+/// The ETA of the module comment, with running runs' own progress where their logs give it; w̄ from the done runs,
+/// else from the running runs' projected totals.
+std::optional<double> estimate_eta(const CampaignStatus& st, double done_wall, const std::vector<Progress>& running) {
+  std::optional<double> typical;
+  if (st.done > 0) typical = done_wall / static_cast<double>(st.done);
+  if (!typical) {
+    double sum = 0.0;
+    int n = 0;
+    for (const auto& r : running)
+      if (r.fraction && *r.fraction > 0.01) sum += r.elapsed / *r.fraction, ++n;
+    if (n > 0) typical = sum / n;
+  }
+  const std::size_t waiting = st.pending + st.stopped;
+  if (waiting + running.size() == 0 || (waiting > 0 && !typical)) return std::nullopt;
+  double left = static_cast<double>(waiting) * typical.value_or(0.0);
+  for (const auto& r : running) {
+    if (r.fraction && *r.fraction > 0.01)
+      left += r.elapsed * (1.0 - *r.fraction) / *r.fraction;
+    else if (typical)
+      left += std::max(0.0, *typical - r.elapsed);
+    else
+      return std::nullopt;
+  }
+  return left / st.concurrency;
+}
+
+}  // namespace
+
 CampaignStatus campaign_status(const io::Manifest& manifest) {
   CampaignStatus st;
   const double now = unix_seconds();
-  double done_wall = 0.0, running_left = 0.0;
-  std::vector<double> running_elapsed;
+  double done_wall = 0.0;
+  std::vector<Progress> running;
   for (const auto& run : manifest.runs) {
     RunInfo info = inspect_run(run);
     st.wall_seconds += info.wall_seconds;
@@ -51,10 +112,15 @@ CampaignStatus campaign_status(const io::Manifest& manifest) {
         ++st.done;
         done_wall += info.wall_seconds > 0 ? info.wall_seconds : summary_wall_seconds(run);
         break;
-      case RunState::Running:
+      case RunState::Running: {
         ++st.running;
-        if (info.record && info.record->started > 0) running_elapsed.push_back(now - info.record->started);
+        Progress p;
+        if (info.record && info.record->started > 0) p.elapsed = now - info.record->started;
+        p.fraction = progress_fraction(run.file("log.txt"));
+        st.wall_seconds += p.elapsed;
+        running.push_back(p);
         break;
+      }
       case RunState::Failed:
         ++st.failed;
         break;
@@ -67,18 +133,9 @@ CampaignStatus campaign_status(const io::Manifest& manifest) {
     }
     st.runs.push_back(std::move(info));
   }
-  for (const double e : running_elapsed) st.wall_seconds += e;
   st.concurrency = st.running > 0 ? static_cast<int>(st.running) : recorded_concurrency(manifest);
-  const std::size_t left = st.pending + st.stopped + st.running;
-  if (st.done > 0 && left > 0) {
-    st.mean_done_seconds = done_wall / static_cast<double>(st.done);
-    for (const double e : running_elapsed) running_left += std::max(0.0, st.mean_done_seconds - e);
-    running_left += static_cast<double>(st.running - running_elapsed.size()) * st.mean_done_seconds;
-    st.eta_seconds =
-        (static_cast<double>(st.pending + st.stopped) * st.mean_done_seconds + running_left) / st.concurrency;
-  } else if (st.done > 0) {
-    st.mean_done_seconds = done_wall / static_cast<double>(st.done);
-  }
+  if (st.done > 0) st.mean_done_seconds = done_wall / static_cast<double>(st.done);
+  st.eta_seconds = estimate_eta(st, done_wall, running);
   return st;
 }
 
@@ -95,7 +152,10 @@ void print_status(std::ostream& out, const io::Manifest& manifest, const Campaig
   else if (st.done == manifest.runs.size())
     out << "  complete: `rheodem collect " << manifest.dir.string() << "` writes the flow curve\n";
   else if (st.pending + st.stopped + st.running > 0)
-    out << "  ETA unknown until a run is done\n";
+    out << "  ETA unknown until a run is done or reports its progress\n";
+  else if (st.failed > 0)
+    out << "  nothing left to run but the failed runs: `rheodem sweep " << manifest.dir.string()
+        << " --run --retry-failed` runs them again\n";
   for (std::size_t i = 0; i < manifest.runs.size(); ++i) {
     const RunInfo& info = st.runs[i];
     const bool failed = info.state == RunState::Failed;

@@ -1,10 +1,13 @@
 // `rheodem sweep DIR --status`: how far a campaign is. Counts of done / running / failed / stopped (a checkpoint to
 // continue from) / pending runs, the wall time spent (task.json of every run, all attempts) and an ETA:
 //
-//   ETA = [ (pending + stopped) · w̄ + Σ_running max(0, w̄ − elapsed) ] / concurrency,
+//   ETA = [ (pending + stopped) · w̄ + Σ_running left_i ] / concurrency,
 //
-// w̄ the mean wall time of the done runs and concurrency the number of runs going now (else the workers or Slurm
-// throttle of the last runner, DIR/runner.json). Stopped runs are counted whole: an upper bound.
+// left_i = elapsed_i (1 − f_i)/f_i for a running run whose log gives the fraction f_i of its steps done (its progress
+// lines), else max(0, w̄ − elapsed_i); w̄ the mean wall time of the done runs (before any is done: the mean projected
+// total elapsed_i/f_i of the running ones); concurrency the number of runs going now (else the workers or Slurm
+// throttle of the last runner, DIR/runner.json). Stopped runs are counted whole: an upper bound. Runs of one campaign
+// can differ in cost by orders of magnitude (the steps grow as 1/γ̇), so the ETA is a rough guide early on.
 #pragma once
 
 #include <filesystem>

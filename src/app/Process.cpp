@@ -156,7 +156,12 @@ std::string host_name() {
 }
 
 std::string self_executable() {
-  return std::filesystem::canonical("/proc/self/exe").string();
+  // After a rebuild the link reads "PATH (deleted)": the runs then start the new binary at PATH.
+  std::string path = std::filesystem::read_symlink("/proc/self/exe").string();
+  const std::string deleted = " (deleted)";
+  if (path.size() > deleted.size() && path.compare(path.size() - deleted.size(), deleted.size(), deleted) == 0)
+    path.resize(path.size() - deleted.size());
+  return path;
 }
 
 }  // namespace rheodem::app

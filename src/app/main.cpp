@@ -41,7 +41,10 @@ CLI::App* add_sweep_command(CLI::App& cli, rheodem::app::SweepOptions& o, std::s
   cmd->add_option("--time", o.slurm_options.time, "with --slurm: #SBATCH --time, e.g. 04:00:00");
   cmd->add_option("--signal-seconds", o.slurm_options.signal_seconds,
                   "with --slurm: USR1 (checkpoint, requeue) this many seconds before the time limit (120)");
-  cmd->add_option("--sbatch", o.slurm_options.sbatch_options, "with --slurm: a further #SBATCH option (repeatable)");
+  cmd->add_option("--sbatch", o.slurm_options.sbatch_options,
+                  "with --slurm: a further #SBATCH option, e.g. --sbatch=--mem-per-cpu=2G (repeatable)")
+      ->expected(1)
+      ->multi_option_policy(CLI::MultiOptionPolicy::TakeAll);
   return cmd;
 }
 
