@@ -136,8 +136,9 @@ int run_task(const io::Manifest& m, std::size_t task, const LaunchOptions& launc
   std::string why;
   auto attempt = start_when_free(run, launch, why);
   if (!attempt) {
+    // Done, or another process (a local runner, a duplicate task) works on it: nothing for this task to do.
     std::cout << "rheodem sweep: task " << task << " (" << run.name << "): " << why << std::endl;
-    return why == "done" ? 0 : kExitStopped;
+    return 0;
   }
   std::cout << "rheodem sweep: task " << task << " (" << run.name
             << "): " << (attempt->restart ? "continuing from its checkpoint" : "starting") << ", attempt "

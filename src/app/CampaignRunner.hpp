@@ -28,8 +28,8 @@ struct LocalRunOptions {
 /// Runs every run that is not done; returns 0 when all are done, 1 when some failed, kExitStopped when stopped.
 int run_local(const io::Manifest& manifest, const LocalRunOptions& options);
 
-/// Runs manifest row `task` (an array task); returns 0 when it is done, 1 when it failed, kExitStopped when it
-/// stopped with a checkpoint (or could not start because another process still holds it).
+/// Runs manifest row `task` (an array task); returns 0 when it is done (or another process holds it for over two
+/// minutes: that one works on it), 1 when it failed, kExitStopped when it stopped with a checkpoint.
 int run_task(const io::Manifest& manifest, std::size_t task, const LaunchOptions& launch);
 
 }  // namespace rheodem::app

@@ -49,8 +49,12 @@ void RunLock::release() {
 }
 
 bool lock_is_held(const std::string& path) {
-  if (!std::filesystem::exists(path)) return false;
-  return !RunLock(path).held();
+  // Read-only, so that a campaign copied somewhere without write access can still be inspected and collected.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return false;
+  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0;
+  ::close(fd);
+  return held;
 }
 
 pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd) {

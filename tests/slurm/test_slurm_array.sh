@@ -9,7 +9,7 @@
 #   bash tests/slurm/test_slurm_array.sh RHEODEM SOURCE_DIR WORKDIR
 #
 # Isolation from a Slurm or munge already running on the machine: everything lives under WORKDIR (state, spool,
-# logs, pid files, the munge socket and key), the controller and node daemon listen on free ports picked at start,
+# logs, pid files) or a fresh /tmp directory (the munge socket, key and pid file), the controller and node daemon listen on free ports picked at start,
 # and the client commands read this test's slurm.conf through SLURM_CONF. Exit status 77 (skipped) when not root:
 # the daemons need it. Slurm delays a requeued job by about two minutes before it may start again; the test lifts
 # that delay (scontrol update StartTime=now) so that it takes well under two minutes.
@@ -29,6 +29,9 @@ export PATH=$PATH:/usr/sbin
 rm -rf "$WORK" && mkdir -p "$WORK"
 SD=$WORK/slurm
 export SLURM_CONF=$SD/slurm.conf
+# munged refuses a socket or key under a directory others may write to; the build directory's parents are not ours
+# to vouch for, so its files live in a fresh directory under /tmp (sticky, which munged accepts).
+MUNGE=$(mktemp -d /tmp/rheodem-slurm-test.XXXXXX)
 failures=()
 fail() { failures+=("$*"); echo "FAIL: $*"; }
 elapsed() { echo "$(( $(date +%s) - START ))s"; }
@@ -39,7 +42,7 @@ stop_daemons() {
     timeout 10 scancel "$JOB" 2>/dev/null
     for _ in $(seq 1 100); do [ -z "$(timeout 5 squeue -h -j "$JOB" 2>/dev/null)" ] && break; sleep 0.2; done
   fi
-  for f in "$SD/run/slurmd.pid" "$SD/run/slurmctld.pid" "$SD/munge/munged.pid"; do
+  for f in "$SD/run/slurmd.pid" "$SD/run/slurmctld.pid" "$MUNGE/munged.pid"; do
     [ -f "$f" ] || continue
     p=$(cat "$f")
     kill -TERM "$p" 2>/dev/null
@@ -50,6 +53,7 @@ stop_daemons() {
   for p in $(pgrep -x slurmstepd); do
     [[ "$(readlink "/proc/$p/cwd" 2>/dev/null)" == "$SD"* ]] && kill -KILL "$p" 2>/dev/null
   done
+  rm -rf "$MUNGE"
 }
 trap stop_daemons EXIT
 
@@ -57,9 +61,9 @@ free_port() { python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1
 
 start_daemons() {
   mkdir -p "$SD"/{state,spool,log,run}
-  install -d -o munge -g munge -m 0755 "$SD/munge"
-  dd if=/dev/urandom of="$SD/munge/munge.key" bs=1024 count=1 status=none
-  chown munge:munge "$SD/munge/munge.key" && chmod 0400 "$SD/munge/munge.key"
+  chown munge:munge "$MUNGE" && chmod 0755 "$MUNGE"
+  dd if=/dev/urandom of="$MUNGE/munge.key" bs=1024 count=1 status=none
+  chown munge:munge "$MUNGE/munge.key" && chmod 0400 "$MUNGE/munge.key"
   local host node=rheodemtest ctld_port slurmd_port
   host=$(hostname -s) ctld_port=$(free_port) slurmd_port=$(free_port)
   cat > "$SLURM_CONF" <<CONF
@@ -71,7 +75,7 @@ SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
 CredType=cred/munge
-AuthInfo=socket=$SD/munge/munge.socket
+AuthInfo=socket=$MUNGE/munge.socket
 MpiDefault=none
 ProctrackType=proctrack/linuxproc
 TaskPlugin=task/none
@@ -97,8 +101,8 @@ Waittime=0
 NodeName=${node} NodeHostname=${host} NodeAddr=127.0.0.1 CPUs=$(nproc) RealMemory=1000 State=UNKNOWN
 PartitionName=rheodemtest Nodes=${node} Default=YES MaxTime=INFINITE State=UP
 CONF
-  runuser -u munge -- munged --socket="$SD/munge/munge.socket" --key-file="$SD/munge/munge.key" \
-    --pid-file="$SD/munge/munged.pid" --log-file="$SD/munge/munged.log" --seed-file="$SD/munge/munged.seed" || return 1
+  runuser -u munge -- munged --socket="$MUNGE/munge.socket" --key-file="$MUNGE/munge.key" \
+    --pid-file="$MUNGE/munged.pid" --log-file="$MUNGE/munged.log" --seed-file="$MUNGE/munged.seed" || return 1
   slurmctld -f "$SLURM_CONF" || return 1
   slurmd -f "$SLURM_CONF" -N "$node" || return 1
   for _ in $(seq 1 150); do
@@ -109,7 +113,7 @@ CONF
 }
 
 if ! start_daemons; then
-  echo "FAIL: the private Slurm did not come up"; tail -n 20 "$SD"/log/*.log "$SD"/munge/munged.log 2>/dev/null
+  echo "FAIL: the private Slurm did not come up"; tail -n 20 "$SD"/log/*.log "$MUNGE"/munged.log 2>/dev/null
   exit 1
 fi
 echo "slurm up on ports of $SLURM_CONF after $(elapsed)"
