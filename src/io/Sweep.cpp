@@ -487,52 +487,67 @@ std::size_t count_points(const SweepSpec& spec) {
 
 }  // namespace
 
+namespace {
+
+/// State point `p`: the axes' values (the last axis varying fastest) and its name.
+SweepRun state_point(const SweepSpec& spec, const std::vector<std::string>& labels, std::size_t p) {
+  SweepRun point;
+  point.point = p;
+  std::size_t rest = p;
+  for (std::size_t a = spec.axes.size(); a-- > 0;) {
+    const auto& axis = spec.axes[a];
+    point.coordinates.insert(point.coordinates.begin(), {axis.key, axis.values[rest % axis.values.size()]});
+    rest /= axis.values.size();
+  }
+  for (std::size_t a = 0; a < spec.axes.size(); ++a)
+    point.point_name += (a ? "_" : "") + labels[a] + "=" + name_safe(point.coordinates[a].second.label);
+  if (point.point_name.empty()) point.point_name = "base";
+  return point;
+}
+
+/// The run's settings ([set], scene axes, couplings, seed, in that order) and its scene, checked by the scene parser.
+void resolve_run(SweepRun& run, const SweepSpec& spec, const SceneWriter& writer) {
+  const std::string where = spec.file + ", run " + run.name;
+  std::map<std::string, SweepValue> known = writer.base();  // what couplings may read
+  for (const auto& s : spec.fixed) known[s.first] = s.second;
+  for (const auto& c : run.coordinates) known[c.first] = c.second;
+  if (run.seed) known[spec.seed_key] = computed_value(static_cast<double>(*run.seed));
+  auto is_scene_key = [](const Setting& s) { return s.first.find('.') != std::string::npos; };
+  run.settings = spec.fixed;
+  for (const auto& c : run.coordinates)
+    if (is_scene_key(c)) run.settings.push_back(c);
+  for (auto& c : evaluate_couplings(spec, known, where))
+    if (is_scene_key(c)) run.settings.push_back(std::move(c));
+  if (run.seed) run.settings.emplace_back(spec.seed_key, known[spec.seed_key]);
+  std::string header = "# Run " + run.name + " of a rheodem sweep: its base scene with\n";
+  for (const auto& [k, v] : run.settings) header += "#   " + k + " = " + v.literal + "\n";
+  header += "# (written by `rheodem sweep`; `rheodem run` reads it as any scene)\n";
+  run.scene_text = writer.text(header, run.settings);
+  run.scene_hash = scene_hash(run.scene_text);
+  parse_scene(run.scene_text, where, {});  // every check `rheodem run` makes of a scene, before anything runs
+}
+
+}  // namespace
+
 std::vector<SweepRun> expand_sweep(const SweepSpec& spec) {
   const SceneWriter writer(spec.base_scene);
   const std::vector<std::string> labels = axis_labels(spec);
   const std::size_t points = count_points(spec);
+  std::vector<std::optional<std::int64_t>> seeds(spec.seeds.begin(), spec.seeds.end());
+  if (seeds.empty()) seeds.push_back(std::nullopt);  // one run per point, with the base scene's seed
   std::vector<SweepRun> runs;
   std::set<std::string> names;
   for (std::size_t p = 0; p < points; ++p) {
-    SweepRun point;
-    point.point = p;
-    std::size_t rest = p;
-    for (std::size_t a = spec.axes.size(); a-- > 0;) {  // the last axis varies fastest
-      const auto& axis = spec.axes[a];
-      point.coordinates.insert(point.coordinates.begin(), {axis.key, axis.values[rest % axis.values.size()]});
-      rest /= axis.values.size();
-    }
-    for (std::size_t a = 0; a < spec.axes.size(); ++a)
-      point.point_name += (a ? "_" : "") + labels[a] + "=" + name_safe(point.coordinates[a].second.label);
-    if (point.point_name.empty()) point.point_name = "base";
-    const std::vector<std::optional<std::int64_t>> seeds =
-        spec.seeds.empty() ? std::vector<std::optional<std::int64_t>>{std::nullopt}
-                           : std::vector<std::optional<std::int64_t>>(spec.seeds.begin(), spec.seeds.end());
-    for (const auto& seed : seeds) {
+    const SweepRun point = state_point(spec, labels, p);
+    for (const auto& seed : seeds) {  // the realisations of a point are neighbours in the manifest
       SweepRun run = point;
       run.task = runs.size();
       run.seed = seed;
-      run.name = spec.axes.empty() && seed ? "seed=" + std::to_string(*seed)
-                 : seed                    ? run.point_name + "_seed=" + std::to_string(*seed)
-                                           : run.point_name;
-      const std::string where = spec.file + ", run " + run.name;
+      run.name = !seed               ? point.point_name
+                 : spec.axes.empty() ? "seed=" + std::to_string(*seed)
+                                     : point.point_name + "_seed=" + std::to_string(*seed);
       if (!names.insert(run.name).second) fail(spec.file, "two runs would be named '" + run.name + "'");
-      std::map<std::string, SweepValue> known = writer.base();
-      for (const auto& s : spec.fixed) known[s.first] = s.second;
-      for (const auto& c : run.coordinates) known[c.first] = c.second;
-      if (seed) known[spec.seed_key] = computed_value(static_cast<double>(*seed));
-      for (const auto& s : spec.fixed) run.settings.push_back(s);
-      for (const auto& c : run.coordinates)
-        if (c.first.find('.') != std::string::npos) run.settings.push_back(c);
-      for (auto& c : evaluate_couplings(spec, known, where))
-        if (c.first.find('.') != std::string::npos) run.settings.push_back(std::move(c));
-      if (seed) run.settings.emplace_back(spec.seed_key, known[spec.seed_key]);
-      std::string header = "# Run " + run.name + " of a rheodem sweep: its base scene with\n";
-      for (const auto& [k, v] : run.settings) header += "#   " + k + " = " + v.literal + "\n";
-      header += "# (written by `rheodem sweep`; `rheodem run` reads it as any scene)\n";
-      run.scene_text = writer.text(header, run.settings);
-      run.scene_hash = scene_hash(run.scene_text);
-      parse_scene(run.scene_text, where, {});  // every check `rheodem run` makes of a scene, before anything runs
+      resolve_run(run, spec, writer);
       runs.push_back(std::move(run));
     }
   }
