@@ -7,8 +7,9 @@ PART is one of
   bad-sweeps   bad sweep files (unknown key, empty axis, non-positive range, a coupling loop, ...) exit with status 2
                and exactly one message, and nothing is written or run;
   ensemble     `rheodem collect` on a campaign whose summaries hold chosen numbers: every flow-curve mean and error
-               against a hand computation (the formula of analysis/Ensemble.hpp), the counts of realisations and
-               steady runs, the per-run table, a run of another scene left out;
+               against a hand computation (the formula of analysis/Ensemble.hpp), also for A_12 and xi from
+               analysis.json and the stress fractions from stress.csv, the counts of realisations and steady runs,
+               --steady-only, the per-run table, a run of another scene left out;
   local        a local campaign on 1 worker (the reference) and on 2 workers, the second SIGKILLed (runner and runs)
                while a run is between checkpoints and then resumed: finished runs are not run again, the killed run
                continues from its checkpoint, and the flow curve and every run's stress.csv equal the reference;
@@ -134,6 +135,11 @@ def ensemble(exe, source, work):
         # stress.csv: sigma_xy = 2, contact part 0.5, fluid part 1.5 at every sample after from_step
         rows = ["step,sigma_xy,contact_xy,fluid_xy"] + [f"{k * 10},2,0.5,1.5" for k in range(1, 21)]
         write(os.path.join(d, "stress.csv"), "\n".join(rows) + "\n")
+        if run["point"] == 0:  # `rheodem analyze` results for the first point only, as analysis.json lays them out
+            analysis = {"fabric": {"contact": {"A12": {"mean": -m / 10, "stderr": s / 10}},
+                                   "lubrication": {"empty": True}},
+                        "correlation": {"xi": {"mean": 3 * m, "stderr": 3 * s, "stderr_method": "test"}}}
+            json.dump(analysis, open(os.path.join(d, "analysis.json"), "w"))
     # A fourth "realisation" of point 0 from another scene must not count: overwrite one summary's scene.
     stale = os.path.join(camp, "runs", "phi=0.55_seed=3", "summary.json")
     s = json.load(open(stale))
@@ -151,9 +157,10 @@ def ensemble(exe, source, work):
         check(int(row["runs_not_done"]) == 3 - len(values), f"point {point}: runs_not_done {row['runs_not_done']}")
         check(int(row["steady"]) == 1 and int(row["steady_unknown"]) == (1 if point == 0 else 0),
               f"point {point}: steady {row['steady']}, unknown {row['steady_unknown']}")
-        for name, scale in (("sigma_xy", 1.0), ("eta_s", 10.0)):
+        scaled = [("sigma_xy", 1.0), ("eta_s", 10.0)] + ([("A12_contact", -0.1), ("xi", 3.0)] if point == 0 else [])
+        for name, scale in scaled:
             got, got_err = float(row[name]), float(row[name + "_stderr"])
-            check(math.isclose(got, scale * mean, rel_tol=1e-14) and math.isclose(got_err, scale * err, rel_tol=1e-13),
+            check(math.isclose(got, scale * mean, rel_tol=1e-14) and math.isclose(got_err, abs(scale) * err, rel_tol=1e-13),
                   f"point {point} {name}: {got} +- {got_err}, by hand {scale * mean} +- {scale * err}")
         q = j["points"][point]["quantities"]["sigma_xy"]
         check(math.isclose(q["stderr_within"], within, rel_tol=1e-13) and
@@ -163,6 +170,8 @@ def ensemble(exe, source, work):
               math.isclose(float(row["fluid_fraction"]), 0.75, rel_tol=1e-14),
               f"point {point}: fractions {row['contact_fraction']}, {row['fluid_fraction']}")
         check("mu" not in row, "mu, null in every summary, should have no column")
+    check(rows[1]["A12_contact"] == "" and rows[1]["xi"] == "" and "A12_lubrication" not in rows[1],
+          f"point 1 has no analysis.json, and no run a lubrication fabric: {rows[1]}")
     runs = read_csv(os.path.join(camp, "runs.csv"))
     check(len(runs) == 6, f"runs.csv has {len(runs)} rows")
     check(runs[5]["state"] == "pending" and runs[5]["included"] == "no", f"the stale run: {runs[5]}")
