@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <chrono>
 #include <csignal>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -16,12 +17,29 @@
 
 namespace rheodem::app {
 
+namespace {
+/// flock failed for want of support (a Lustre mount without -o flock, some NFS set-ups), not because it is held.
+bool locks_unsupported(int error) {
+  return error == ENOSYS || error == ENOLCK || error == EOPNOTSUPP || error == EINVAL;
+}
+}  // namespace
+
 RunLock::RunLock(const std::string& path) {
   const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) throw std::runtime_error("cannot open the lock file '" + path + "': " + std::strerror(errno));
   if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
-    ::close(fd);
-    return;
+    const int error = errno;
+    if (!locks_unsupported(error)) {
+      ::close(fd);  // held by someone else
+      return;
+    }
+    static bool warned = false;
+    if (!warned)
+      std::fprintf(stderr,
+                   "rheodem sweep: warning: no file locks on the file system of %s (%s): runners cannot tell a run "
+                   "that another runner works on; run one runner per campaign\n",
+                   path.c_str(), std::strerror(error));
+    warned = true;
   }
   fd_ = fd;
 }
@@ -52,7 +70,7 @@ bool lock_is_held(const std::string& path) {
   // Read-only, so that a campaign copied somewhere without write access can still be inspected and collected.
   const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
   if (fd < 0) return false;
-  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0;
+  const bool held = ::flock(fd, LOCK_SH | LOCK_NB) != 0 && !locks_unsupported(errno);
   ::close(fd);
   return held;
 }
