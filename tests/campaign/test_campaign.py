@@ -265,7 +265,7 @@ def same_results(ref, camp, what):
 def local(exe, source, work):
     base = os.path.join(source, "scenes", "default.toml")
     sweep = os.path.join(work, "local.toml")
-    write(sweep, LOCAL_SWEEP.format(base=base, strain=0.6))
+    write(sweep, LOCAL_SWEEP.format(base=base, strain=1.0))  # about 1e5 steps: long enough to be caught mid-run
     ref, camp = os.path.join(work, "reference"), os.path.join(work, "killed")
     t0 = time.time()
     rheodem(exe, "sweep", sweep, "--out", ref, "--run", "--workers", "1")
@@ -319,11 +319,13 @@ def interrupt_and_resume(exe, sweep, ref, camp):
     runner.send_signal(signal.SIGINT)
     out = runner.communicate(timeout=120)[0]
     check(runner.returncode == 75, f"SIGINT: the runner exited {runner.returncode}, not 75:\n{out}")
+    stopped = 0
     for name, r in task_records(camp).items():
-        if name.startswith("phi=0.5_"):
+        if name.startswith("phi=0.5_") and r["state"] != "done":  # (a run may have ended before the signal)
             log = open(os.path.join(camp, "runs", name, "log.txt")).read()
-            check(r["state"] == "stopped" and log.count("rheodem: stopped by SIGTERM") == 1,
-                  f"SIGINT: {name} did not stop once with a checkpoint: {r}\n{log[-1500:]}")
+            stopped += check(r["state"] == "stopped" and log.count("rheodem: stopped by SIGTERM") == 1,
+                             f"SIGINT: {name} did not stop once with a checkpoint: {r}\n{log[-1500:]}")
+    check(stopped > 0, "SIGINT: no run was stopped")
     rheodem(exe, "sweep", camp, "--run", "--workers", "2")
     rheodem(exe, "collect", camp)
     same_results(ref, camp, "SIGINT to the runner, resumed")

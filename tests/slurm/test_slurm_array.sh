@@ -118,7 +118,7 @@ if ! start_daemons; then
 fi
 echo "slurm up on ports of $SLURM_CONF after $(elapsed)"
 
-# 4 tasks, 2 at a time: 2 strains x 2 seeds. Tasks 0 and 1 (strain 3, several seconds) are the ones signalled
+# 4 tasks, 2 at a time: 2 strains x 2 seeds. Tasks 0 and 1 (strain 5, about 2e5 steps) are the ones signalled
 # mid-run; tasks 2 and 3 (strain 0.4) are short.
 CAMP=$WORK/campaign
 cat > "$WORK/sweep.toml" <<SWEEP
@@ -130,7 +130,7 @@ run.discard_strain = 0.2
 run.progress_seconds = 0
 output.trajectory_every = 0
 [axes]
-run.strain = [3.0, 0.4]
+run.strain = [5.0, 0.4]
 SWEEP
 out=$("$RHEODEM" sweep "$WORK/sweep.toml" --out "$CAMP" --slurm --submit --throttle 2) || { echo "$out"; exit 1; }
 echo "$out"
@@ -225,7 +225,7 @@ PY
 python3 - "$CAMP" <<'PY' || fail "the flow curve"
 import csv, os, sys
 rows = list(csv.DictReader(open(os.path.join(sys.argv[1], "flow_curve.csv"))))
-ok = [r["run.strain"] for r in rows] == ["3", "0.4"] and all(r["realisations"] == "2" for r in rows) and \
+ok = [r["run.strain"] for r in rows] == ["5", "0.4"] and all(r["realisations"] == "2" for r in rows) and \
      all(float(r["sigma_xy"]) > 0 and float(r["sigma_xy_stderr"]) > 0 for r in rows)
 print(f"flow_curve.csv: {len(rows)} rows" + ("" if ok else f": {rows}"))
 sys.exit(0 if ok else 1)
