@@ -15,7 +15,9 @@ add_executable(rheodem_unit_tests
   test_block_average.cpp
   test_microstructure.cpp
   test_steady_detection.cpp
-  test_model.cpp)
+  test_model.cpp
+  test_sweep.cpp
+  test_ensemble.cpp)
 target_link_libraries(rheodem_unit_tests PRIVATE rheodem::io rheodem::comm rheodem::analysis Catch2::Catch2 Eigen3::Eigen rheodem_warnings)
 target_compile_definitions(rheodem_unit_tests PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 catch_discover_tests(rheodem_unit_tests TEST_PREFIX "unit: " PROPERTIES LABELS unit)
@@ -134,3 +136,23 @@ add_test(NAME "analysis: plot_regimes.py draws the paper's figures from a flow-c
                  ${CMAKE_CURRENT_BINARY_DIR}/work/plot-regimes)
 set_tests_properties("analysis: plot_regimes.py draws the paper's figures from a flow-curve table"
                      PROPERTIES LABELS analysis TIMEOUT 600)
+
+# Campaigns: `rheodem sweep` (bad sweep files; a local campaign on 1 and 2 workers, SIGKILLed and resumed, equal to an
+# uninterrupted one; a failing run; runs on 2 ranks) and `rheodem collect` (the ensemble arithmetic by hand).
+foreach(part IN ITEMS bad-sweeps ensemble local)
+  add_test(NAME "campaign: ${part}"
+           COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/campaign/test_campaign.py $<TARGET_FILE:rheodem>
+                   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/campaign-${part} ${part})
+  set_tests_properties("campaign: ${part}" PROPERTIES LABELS campaign ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+endforeach()
+set_tests_properties("campaign: local" PROPERTIES PROCESSORS 2)
+
+# A real Slurm (slurm-wlm and munge from scripts/setup.sh), private to the test: a 4-task array of tiny runs, two of
+# them sent SIGTERM mid-run with scancel (--full and --batch), each checkpointed, requeued and finished; then collect.
+# Skipped (exit 77) when not root.
+add_test(NAME "slurm: a campaign as a job array, SIGTERM, checkpoint, requeue, collect"
+         COMMAND /bin/bash ${CMAKE_CURRENT_SOURCE_DIR}/slurm/test_slurm_array.sh $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/slurm)
+set_tests_properties("slurm: a campaign as a job array, SIGTERM, checkpoint, requeue, collect"
+                     PROPERTIES LABELS slurm PROCESSORS 2 SKIP_RETURN_CODE 77 TIMEOUT 300
+                                ENVIRONMENT "${RHEODEM_TEST_ENV}")
