@@ -129,6 +129,9 @@ std::vector<std::string> command_line(const io::ManifestRun& run, const LaunchOp
     argv.push_back(run.file("checkpoint.h5").string());
   } else {
     argv.push_back(run.scene().string());
+    // A fresh start replaces whatever an earlier attempt of this run left in its own directory (a failure, a kill
+    // before the first checkpoint): the runner has found no finished result and no checkpoint of this scene there.
+    argv.push_back("--overwrite");
   }
   argv.push_back("--out");
   argv.push_back(run.dir.string());
