@@ -9,6 +9,7 @@ Flow-curve table (the flow_curve.csv of `rheodem collect DIR`): a CSV with a hea
 Columns read (any order; every other column is ignored, so extra columns, text ones included, are fine):
     phi, gammadot_hat, eta_hat                  required, finite in every row
     St, N, realisations, steady_realisations    optional; rows with steady_realisations == 0 are left out
+                                                (`steady`, as `rheodem collect` writes it, is read as it)
     q and q_err for q in QUANTITIES             optional; q_stderr is read as q_err when q_err is absent
     A12_contact, A12_lubrication, xi (+ _err)   optional (microstructure; empty where not analysed)
 An empty cell or 'nan' is a missing value. Blank lines and lines starting with '#' are skipped. A repeated or
@@ -164,6 +165,9 @@ def read_flow_curve(path):
         raise InputError(f"{path}: empty file, expected a header with {', '.join(REQUIRED)}")
     header_line, header = lines[0]
     header = [h.strip() for h in header]
+    # `rheodem collect` calls the count of steady realisations `steady`.
+    if "steady" in header and "steady_realisations" not in header:
+        header = ["steady_realisations" if h == "steady" else h for h in header]
     repeated = sorted({h for h in header if h and header.count(h) > 1})
     if repeated:
         raise InputError(f"{path}:{header_line}: repeated column(s) {', '.join(map(repr, repeated))}")
