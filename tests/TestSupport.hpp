@@ -38,18 +38,18 @@ struct BuiltStore {
   core::NeighborList list;
   comm::HaloExchange exchange{MPI_COMM_WORLD};
 
-  BuiltStore(const std::vector<core::ParticleState>& particles, const core::Box& box, double gap_factor, double skin) {
+  BuiltStore(const std::vector<core::ParticleState>& particles, const core::Box& box, double h_out, double skin) {
     for (const auto& p : particles) store.add_owned(p);
-    rebuild(box, gap_factor, skin);
+    rebuild(box, h_out, skin);
   }
-  void rebuild(const core::Box& box, double gap_factor, double skin) {
+  void rebuild(const core::Box& box, double h_out, double skin) {
     store.clear_ghosts();
     core::ContactHistoryMap none;
     exchange.migrate(store, box, none);
     double r_max = 0.0;
     for (std::size_t i = 0; i < store.n_owned(); ++i) r_max = std::max(r_max, store.radius[i]);
-    exchange.build_halo(store, box, core::NeighborList::max_cutoff(r_max, gap_factor, skin));
-    list.build(store, box, gap_factor, skin);
+    exchange.build_halo(store, box, core::NeighborList::max_cutoff(r_max, h_out, skin));
+    list.build(store, box, h_out, skin);
   }
   /// (smaller id, larger id) -> list entry's (r_ij, v_i - v_j).
   std::map<std::pair<std::int64_t, std::int64_t>, std::pair<core::Vec3, core::Vec3>> pairs() const {

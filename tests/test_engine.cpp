@@ -1,8 +1,10 @@
 // The engine end to end: closed-form lubrication approach, Lees–Edwards boundary, momentum, contact history.
+#include <array>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <numbers>
 
@@ -184,6 +186,76 @@ TEST_CASE("the first force evaluation does not advance the tangential history", 
   CHECK(s.force[0].y == 0.0);
   sim.step();
   CHECK(std::abs(s.force[s.id[0] == 0 ? 0 : 1].y) == Approx(2.0 / 7.0 * 0.1 * 0.01).epsilon(0.05));
+}
+
+TEST_CASE("contact-history keys are distinct for any two pairs of 64-bit ids", "[engine][history]") {
+  constexpr std::int64_t k32 = std::int64_t{1} << 32;
+  // Pairs that a key packing each id into 32 bits confused: (0, 2^32 + 5) and (1, 5); (2^32, 0) and (0, 0); a
+  // negative id, whose sign bits spill into the other half.
+  const std::vector<std::pair<std::int64_t, std::int64_t>> pairs = {
+      {0, k32 + 5},
+      {1, 5},
+      {k32, 0},
+      {0, 0},
+      {-1, 3},
+      {0, -1},
+      {k32 - 1, k32},
+      {k32 - 1, 0},
+      {std::numeric_limits<std::int64_t>::max(), std::numeric_limits<std::int64_t>::min()}};
+  core::ContactHistoryMap map;
+  for (std::size_t k = 0; k < pairs.size(); ++k)
+    map.emplace(core::pair_key(pairs[k].first, pairs[k].second), Vec3{static_cast<double>(k), 0, 0});
+  REQUIRE(map.size() == pairs.size());
+  for (std::size_t k = 0; k < pairs.size(); ++k) {
+    const core::PairKey key = core::pair_key(pairs[k].first, pairs[k].second);
+    CHECK(key.first == pairs[k].first);
+    CHECK(key.second == pairs[k].second);
+    CHECK(map.at(key).x == static_cast<double>(k));
+  }
+  // Pairs of neighbouring ids spread over the buckets (no pile-up in a few).
+  core::ContactHistoryMap dense;
+  for (std::int64_t i = 0; i < 200; ++i)
+    for (std::int64_t j = i + 1; j < i + 8; ++j) dense.emplace(core::pair_key(i, j), Vec3{});
+  std::size_t longest = 0;
+  for (std::size_t b = 0; b < dense.bucket_count(); ++b) longest = std::max(longest, dense.bucket_size(b));
+  CHECK(longest <= 8);
+}
+
+TEST_CASE("contacts of particles with ids of 2^32 and more keep their own histories across rebuilds",
+          "[engine][history]") {
+  // Two sliding contacts, (1, 5) and (0, 2^32 + 5), whose keys coincided when each id was packed into 32 bits:
+  // through the rebuilds a small skin forces, each must keep its own u^t, i.e. give the same bits as the same
+  // particles with the ids 0, 1, 2, 3 (the same order, so every pair has the same orientation and list place).
+  constexpr std::int64_t big = (std::int64_t{1} << 32) + 5;
+  auto run = [](const std::array<std::int64_t, 4>& ids) {
+    core::SimulationParams p;
+    p.dt = 0.01;
+    p.skin = 0.002;
+    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    core::Simulation sim(p, core::Box({10, 10, 10}, 0.0),
+                         {test::particle(ids[1], 1.0, {2.5, 2, 2}, {0, 0.01, 0}),
+                          test::particle(ids[2], 1.0, {3.49, 2, 2}, {0, -0.01, 0}),
+                          test::particle(ids[0], 1.0, {2.5, 7, 7}, {0, 0, 0.02}),
+                          test::particle(ids[3], 1.0, {3.49, 7, 7}, {0, 0, -0.02})},
+                         exchange);
+    for (int k = 0; k < 60; ++k) sim.step();
+    REQUIRE(sim.rebuild_count() >= 4);
+    auto state = sim.owned_state();
+    std::sort(state.begin(), state.end(), [](auto& a, auto& b) { return a.id < b.id; });
+    return state;
+  };
+  const auto large = run({0, 1, 5, big});
+  const auto small = run({0, 1, 2, 3});
+  REQUIRE(large.size() == 4);
+  REQUIRE(small.size() == 4);
+  const auto same_bits = [](const Vec3& a, const Vec3& b) { return a.x == b.x && a.y == b.y && a.z == b.z; };
+  for (std::size_t i = 0; i < 4; ++i) {
+    CHECK(same_bits(large[i].position, small[i].position));
+    CHECK(same_bits(large[i].velocity, small[i].velocity));
+    CHECK(same_bits(large[i].omega, small[i].omega));
+  }
+  // The histories differ (different sliding speeds), so a shared key would have shown: the spins differ too.
+  CHECK(std::abs(small[3].omega.y) > 1.5 * std::abs(small[2].omega.z));
 }
 
 TEST_CASE("unwrapped positions stay continuous through wraps and box flips", "[engine][box]") {

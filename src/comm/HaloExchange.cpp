@@ -19,7 +19,7 @@ constexpr std::size_t kStaticDoubles = 16;    // id, radius, 1/m, 1/I, image(3),
 constexpr std::size_t kForwardDoubles = 9;    // x, v, ω
 constexpr std::size_t kReverseDoubles = 6;    // f, τ
 constexpr std::size_t kParticleDoubles = 16;  // x, v, ω, radius, 1/m, 1/I, id, image
-constexpr std::size_t kHistoryDoubles = 5;    // id_i, id_j, u^t
+constexpr std::size_t kHistoryDoubles = 5;    // id_i, id_j, u^t (ids as doubles: exact below 2^53)
 
 void put(std::vector<double>& b, const Vec3& v) {
   b.insert(b.end(), {v.x, v.y, v.z});
@@ -134,13 +134,13 @@ void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box, cor
   }
   if (!leaving.empty()) {
     for (auto it = history.begin(); it != history.end();) {
-      const auto found = leaving.find(core::key_first_id(it->first));
+      const auto found = leaving.find(it->first.first);
       if (found == leaving.end()) {
         ++it;
         continue;
       }
       auto& b = entries[static_cast<std::size_t>(found->second)];
-      b.insert(b.end(), {static_cast<double>(it->first >> 32), static_cast<double>(it->first & 0xffffffffu)});
+      b.insert(b.end(), {static_cast<double>(it->first.first), static_cast<double>(it->first.second)});
       put(b, it->second);
       it = history.erase(it);
     }

@@ -8,14 +8,14 @@
 
 namespace rheodem::core {
 
-void NeighborList::build(const ParticleStore& store, const Box& box, double gap_factor, double skin) {
+void NeighborList::build(const ParticleStore& store, const Box& box, double h_out, double skin) {
   const std::size_t n_total = store.size();
   n_owned_ = store.n_owned();
   if (n_total >= std::numeric_limits<std::uint32_t>::max()) throw std::length_error("too many particles per rank");
 
   double r_max = 0.0;
   for (std::size_t i = 0; i < n_total; ++i) r_max = std::max(r_max, store.radius[i]);
-  const double cutoff_max = max_cutoff(r_max, gap_factor, skin);
+  const double cutoff_max = max_cutoff(r_max, h_out, skin);
 
   // Bin in fractional coordinates over the bounding region of owned + ghost particles.
   std::vector<Vec3> s(n_total);
@@ -76,7 +76,7 @@ void NeighborList::build(const ParticleStore& store, const Box& box, double gap_
             const std::uint32_t j = cell_items_[k];
             if (store.id[j] <= idi) continue;
             const double rj = store.radius[j];
-            const double cut = ri + rj + gap_factor * (2.0 * ri * rj / (ri + rj)) + skin;
+            const double cut = ri + rj + h_out * (2.0 * ri * rj / (ri + rj)) + skin;
             if (norm2(xi - store.x[j]) < cut * cut) neighbors_.push_back(j);
           }
         }

@@ -1,11 +1,12 @@
 // Half Verlet list in CSR form, built from a cell list in fractional coordinates.
 //
 // Rows are owned particles i; entries are particles j (owned or ghost) with id_i < id_j and
-//     |x_i − x_j| < r_i + r_j + gap_factor d_ij + skin,
-// gap_factor being the lubrication outer cut-off h_out/d_ij (0 for a dry scene). Keeping only id_i < id_j lists each
-// physical pair exactly once whatever the decomposition: a pair across a periodic or rank boundary appears as
-// (i, image of j) and (j, image of i), and only the one whose owned particle has the smaller id survives. It also
-// fixes each pair's orientation (i the smaller id), so a pair's force has the same bits wherever it is computed.
+//     |x_i − x_j| < r_i + r_j + h_out d_ij + skin,
+// h_out being the lubrication outer cut-off in units of d_ij (fluid.h_outer; 0 for a dry scene). Keeping only
+// id_i < id_j lists each physical pair exactly once whatever the decomposition: a pair across a periodic or rank
+// boundary appears as (i, image of j) and (j, image of i), and only the one whose owned particle has the smaller id
+// survives. It also fixes each pair's orientation (i the smaller id), so a pair's force has the same bits wherever it
+// is computed.
 //
 // Cells are bins of fractional coordinates over the region holding owned particles and ghosts, each at least the
 // largest list cut-off wide in perpendicular distance, so every candidate pair lies in adjacent cells at any tilt.
@@ -21,12 +22,11 @@ namespace rheodem::core {
 
 class NeighborList {
  public:
-  /// Largest list cut-off for radii up to r_max: 2 r_max + gap_factor d_ij(r_max, r_max) + skin.
-  static double max_cutoff(double r_max, double gap_factor, double skin) {
-    return 2.0 * r_max + gap_factor * r_max + skin;
-  }
+  /// Largest list cut-off for radii up to r_max: 2 r_max + h_out d_ij(r_max, r_max) + skin.
+  static double max_cutoff(double r_max, double h_out, double skin) { return 2.0 * r_max + h_out * r_max + skin; }
 
-  void build(const ParticleStore& store, const Box& box, double gap_factor, double skin);
+  /// `h_out`: the outer cut-off of the interaction range in units of d_ij (fluid.h_outer, 0 for a dry scene).
+  void build(const ParticleStore& store, const Box& box, double h_out, double skin);
 
   std::size_t rows() const { return offsets_.empty() ? 0 : offsets_.size() - 1; }
   std::size_t size() const { return neighbors_.size(); }

@@ -16,7 +16,7 @@ constexpr std::size_t kProgressMask = 255;
 template <bool Lubrication, bool TangentialLubrication, bool Friction, bool Tally, bool Deterministic, bool Split>
 void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec3>& history,
                  const SimulationParams& params, PairTally* tally, PairForceStats& stats, PairResults* results,
-                 const PairSweep& sweep) {
+                 const PairSweep& sweep, HistoryUpdate history_update) {
   const std::size_t n_owned = store.n_owned();
   const Vec3* __restrict x = store.x.data();
   const Vec3* __restrict v = store.v.data();
@@ -30,7 +30,8 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
   Vec3* __restrict pair_arm = Deterministic ? results->arm.data() : nullptr;
   const ContactParams contact = params.contact;
   const LubricationParams fluid = params.fluid;
-  const double dt = params.dt;
+  // The time over which the tangential history advances: the step, or none for HistoryUpdate::Hold.
+  const double history_dt = history_update == HistoryUpdate::Advance ? params.dt : 0.0;
   // The outer cut-off, relative to r_i + r_j, cannot exceed 1 + h_out/2 since d_ij ≤ (r_i + r_j)/2; pairs beyond it
   // are rejected before the division that d_ij costs.
   const double reach = Lubrication ? 1.0 + 0.5 * fluid.h_outer : 1.0;
@@ -81,7 +82,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
 
       Vec3 f_contact{}, ft_total{};
       if (h < 0.0) {
-        const ContactForce c = contact_force<Friction>(g, v_surface, contact, dt, ut[k]);
+        const ContactForce c = contact_force<Friction>(g, v_surface, contact, history_dt, ut[k]);
         f_contact = c.normal + c.tangential;
         if constexpr (Friction) ft_total = c.tangential;
         const double overlap = -h / d_ij;
@@ -138,7 +139,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
 }
 
 using KernelFn = void (*)(ParticleStore&, const NeighborList&, std::vector<Vec3>&, const SimulationParams&, PairTally*,
-                          PairForceStats&, PairResults*, const PairSweep&);
+                          PairForceStats&, PairResults*, const PairSweep&, HistoryUpdate);
 
 template <std::size_t Index>
 constexpr KernelFn kernel_at() {
@@ -157,7 +158,8 @@ constexpr auto kKernels = make_table(std::make_index_sequence<64>{});
 
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats, PairResults* results, const PairSweep& sweep) {
+                         PairForceStats& stats, PairResults* results, const PairSweep& sweep,
+                         HistoryUpdate history_update) {
   // Tangential lubrication only exists with lubrication; the table index collapses the impossible combination.
   const std::size_t index = (variant.lubrication ? 8u : 0u) |
                             (variant.lubrication && variant.tangential_lubrication ? 4u : 0u) |
@@ -169,7 +171,7 @@ void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, con
     if (results->force.size() < list.size()) results->force.resize(list.size());
     if (results->arm.size() < list.size()) results->arm.resize(list.size());
   }
-  kKernels[index](store, list, history, params, tally, stats, results, sweep);
+  kKernels[index](store, list, history, params, tally, stats, results, sweep, history_update);
 }
 
 }  // namespace rheodem::core

@@ -67,6 +67,13 @@ struct PairResults {
   std::vector<Vec3> arm;
 };
 
+/// Whether an evaluation advances the tangential contact history u^t by the step's tangential surface displacement
+/// dt (I − nn)·v_s (docs/model.md §M5, step 2). Every step does (Advance). The evaluation of the initial state,
+/// before the first step, does not (Hold): no time has passed, and the first step's forces make the increment.
+/// Hold adds zero (the increment is taken with dt = 0); the turn into the contact plane and the Coulomb cap still
+/// apply, which leave a zero history — a fresh run's — zero.
+enum class HistoryUpdate { Advance, Hold };
+
 /// Adds pair forces and torques into store.force / store.torque (which the caller zeroes), or, with
 /// variant.deterministic, writes them per list entry into `results` and leaves the store alone.
 /// `history` holds u^t per list entry; entries of pairs not in contact are set to zero (the history is erased when
@@ -91,6 +98,7 @@ struct PairSweep {
 
 void compute_pair_forces(const KernelVariant& variant, ParticleStore& store, const NeighborList& list,
                          std::vector<Vec3>& history, const SimulationParams& params, PairTally* tally,
-                         PairForceStats& stats, PairResults* results = nullptr, const PairSweep& sweep = {});
+                         PairForceStats& stats, PairResults* results = nullptr, const PairSweep& sweep = {},
+                         HistoryUpdate history_update = HistoryUpdate::Advance);
 
 }  // namespace rheodem::core

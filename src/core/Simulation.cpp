@@ -38,13 +38,11 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
     r_max = std::max(r_max, 0.5 * p.diameter);
   }
   r_max_ = exchange_.max_all(r_max);
-  gap_factor_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
   check_box_size();
   rebuild();
   // The initial evaluation must not advance the tangential history: the first step's forces do that.
-  SimulationParams no_history = params_;
-  no_history.dt = 0.0;
-  compute_forces(false, no_history);
+  compute_forces(false, HistoryUpdate::Hold);
   check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction), true);
   snapshot_good_state();
 }
@@ -60,7 +58,7 @@ Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoin
     r_max = std::max(r_max, 0.5 * state.diameter[i]);
   }
   r_max_ = exchange_.max_all(r_max);
-  gap_factor_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
   check_box_size();
   history_cold_.insert(state.history.begin(), state.history.end());
   // The plans of the last rebuild, from its positions and box (no migration or sort: the particles are where that
@@ -146,7 +144,7 @@ void Simulation::snapshot_good_state() {
 }
 
 double Simulation::list_cutoff() const {
-  return NeighborList::max_cutoff(r_max_, gap_factor_, params_.skin);
+  return NeighborList::max_cutoff(r_max_, h_outer_, params_.skin);
 }
 
 void Simulation::rebuild() {
@@ -177,7 +175,7 @@ void Simulation::rebuild() {
 
 void Simulation::build_plans() {
   exchange_.build_halo(store_, box_, list_cutoff());
-  list_.build(store_, box_, gap_factor_, params_.skin);
+  list_.build(store_, box_, h_outer_, params_.skin);
 
   history_.assign(list_.size(), Vec3{});
   if (!history_cold_.empty()) {
@@ -289,7 +287,7 @@ void Simulation::gather_pair_results() {
   }
 }
 
-void Simulation::compute_forces(bool tally, const SimulationParams& params, bool overlap_halo) {
+void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool overlap_halo) {
   double waited = 0.0;  // time in the overlapped exchanges, inside the force phase: booked as comm
   bool reversed = false;
   {
@@ -304,32 +302,32 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
         record_pairs_ = false;
       }
     }
-    const KernelVariant variant = kernel_variant(params, tally);
+    const KernelVariant variant = kernel_variant(params_, tally);
     PairTally* tally_out = tally ? &tally_ : nullptr;
     if (overlap_halo) {
       // Interior rows [0, k) hide the forward exchange; the ghost partners follow; then, in the non-deterministic
       // kernel, the ghost forces travel back while the interior rows [k, n) are computed.
-      const bool overlap_reverse = !params.deterministic;
+      const bool overlap_reverse = !params_.deterministic;
       const std::size_t split_row =
           overlap_reverse ? static_cast<std::size_t>(kForwardShare * static_cast<double>(store_.n_owned()))
                           : store_.n_owned();
       auto progress = [](void* exchange) { static_cast<Exchange*>(exchange)->progress(); };
       PairForceStats part[3];
-      compute_pair_forces(variant, store_, list_, history_, params, tally_out, part[0], &pair_results_,
-                          {PairRange::Interior, 0, split_row, progress, &exchange_});
+      compute_pair_forces(variant, store_, list_, history_, params_, tally_out, part[0], &pair_results_,
+                          {PairRange::Interior, 0, split_row, progress, &exchange_}, history_update);
       {
         ScopedTimer comm_timer(waited);
         exchange_.end_forward(store_, box_);
       }
-      compute_pair_forces(variant, store_, list_, history_, params, tally_out, part[1], &pair_results_,
-                          {PairRange::Boundary});
+      compute_pair_forces(variant, store_, list_, history_, params_, tally_out, part[1], &pair_results_,
+                          {PairRange::Boundary}, history_update);
       if (overlap_reverse) {
         {
           ScopedTimer comm_timer(waited);
           exchange_.begin_reverse(store_);
         }
-        compute_pair_forces(variant, store_, list_, history_, params, tally_out, part[2], &pair_results_,
-                            {PairRange::Interior, split_row, store_.n_owned(), progress, &exchange_});
+        compute_pair_forces(variant, store_, list_, history_, params_, tally_out, part[2], &pair_results_,
+                            {PairRange::Interior, split_row, store_.n_owned(), progress, &exchange_}, history_update);
         {
           ScopedTimer comm_timer(waited);
           exchange_.end_reverse(store_);
@@ -341,9 +339,10 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
           force_stats_ = p;
       reversed = overlap_reverse;
     } else {
-      compute_pair_forces(variant, store_, list_, history_, params, tally_out, force_stats_, &pair_results_);
+      compute_pair_forces(variant, store_, list_, history_, params_, tally_out, force_stats_, &pair_results_, {},
+                          history_update);
     }
-    if (params.deterministic) {
+    if (params_.deterministic) {
       if (exchange_.size() > 1) {
         ScopedTimer comm_timer(timers_.comm);
         remote_force_.resize(remote_entries_.size());
@@ -360,7 +359,7 @@ void Simulation::compute_forces(bool tally, const SimulationParams& params, bool
   }
   timers_.force -= waited;
   timers_.comm += waited;
-  if (params.deterministic || reversed) return;
+  if (params_.deterministic || reversed) return;
   ScopedTimer timer(timers_.comm);
   exchange_.reverse(store_);
 }
@@ -457,19 +456,19 @@ void Simulation::step() {
   }
   if (rebuilding) {
     rebuild();
-    compute_forces(sampling, params_);
+    compute_forces(sampling, HistoryUpdate::Advance);
   } else if (exchange_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
     {
       ScopedTimer timer(timers_.comm);
       exchange_.forward(store_, box_);
     }
-    compute_forces(sampling, params_);
+    compute_forces(sampling, HistoryUpdate::Advance);
   } else {
     {
       ScopedTimer timer(timers_.comm);
       exchange_.begin_forward(store_, box_);
     }
-    compute_forces(sampling, params_, true);
+    compute_forces(sampling, HistoryUpdate::Advance, true);
   }
 
   {

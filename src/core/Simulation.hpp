@@ -81,7 +81,7 @@ struct SimulationCheckpoint {
   std::vector<Vec3> x, x_rebuild, v, omega, force, torque;
   std::vector<Int3> image;
   /// Tangential contact history u^t of the pairs whose smaller id is owned here.
-  std::vector<std::pair<std::uint64_t, Vec3>> history;
+  std::vector<std::pair<PairKey, Vec3>> history;
   /// The last force evaluation's largest overlap (checked at the next step) and its pair's ids.
   double max_overlap = 0.0;
   std::int64_t worst_i_id = -1, worst_j_id = -1;
@@ -147,7 +147,9 @@ class Simulation {
   /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
   /// the first share of the pairs without ghost partners; the reverse exchange then travels while the rest of
   /// them are computed (not in the deterministic kernel, whose remote shares go by exchange_pair_results).
-  void compute_forces(bool tally, const SimulationParams& params, bool overlap_halo = false);
+  /// `history_update`: whether the evaluation advances the tangential contact history (every step) or not (the
+  /// initial state's, before the first step).
+  void compute_forces(bool tally, HistoryUpdate history_update, bool overlap_halo = false);
   void build_gather_plan();
   void gather_pair_results();
   void snapshot_good_state();
@@ -176,7 +178,7 @@ class Simulation {
   std::vector<Vec3> remote_force_, remote_arm_;
   double reference_strain_ = 0.0;
   double r_max_ = 0.5;
-  double gap_factor_ = 0.0;
+  double h_outer_ = 0.0;  ///< h_out/d_ij of the interaction range: fluid.h_outer with lubrication, 0 dry
 
   std::int64_t step_ = 0;
   std::int64_t rebuilds_ = 0;

@@ -165,8 +165,8 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
     std::vector<double> values(3 * m);
     for (std::size_t k = 0; k < m; ++k) {
       const auto& [key, u] = local.history[k];
-      pairs[2 * k] = core::key_first_id(key);
-      pairs[2 * k + 1] = static_cast<std::int64_t>(key & 0xffffffffu);
+      pairs[2 * k] = key.first;
+      pairs[2 * k + 1] = key.second;
       values[3 * k] = u.x, values[3 * k + 1] = u.y, values[3 * k + 2] = u.z;
     }
     h5::write_rows(history, "pair", H5T_STD_I64LE, {h_total, 2}, h_offset, m, pairs.data(), H5T_NATIVE_INT64, true);
