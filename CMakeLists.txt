@@ -89,11 +89,60 @@ target_compile_definitions(rheodem_io PRIVATE RHEODEM_VERSION="${PROJECT_VERSION
 add_library(rheodem::io ALIAS rheodem_io)
 
 add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/OutputDirectory.cpp src/app/ExportCommand.cpp
-                       src/app/AnalyzeCommand.cpp src/app/ModelCommand.cpp)
+                       src/app/AnalyzeCommand.cpp src/app/ModelCommand.cpp src/app/BuildInfo.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 rheodem_warnings)
-# The analyze command runs scripts/plot_analysis.py from the source tree.
-target_compile_definitions(rheodem PRIVATE RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# `rheodem --version` and the run-time scripts (src/app/BuildInfo.hpp): the version, the commit of the source tree
+# at configure time (a new commit reconfigures: HEAD's reflog is a configure dependency), and the installed scripts
+# directory relative to the installed executable (then the source tree's scripts/). Definitions of BuildInfo.cpp
+# alone: a commit recompiles one file.
+include(GNUInstallDirs)
+set(RHEODEM_GIT_COMMIT "unknown")
+find_package(Git QUIET)
+if(GIT_FOUND)
+  execute_process(COMMAND "${GIT_EXECUTABLE}" rev-parse --show-toplevel --absolute-git-dir
+                  WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}" RESULT_VARIABLE git_result OUTPUT_VARIABLE git_dirs
+                  ERROR_QUIET OUTPUT_STRIP_TRAILING_WHITESPACE)
+  string(REPLACE "\n" ";" git_dirs "${git_dirs}")
+  list(LENGTH git_dirs git_dir_count)
+  if(git_result EQUAL 0 AND git_dir_count EQUAL 2)
+    list(GET git_dirs 0 git_toplevel)
+    list(GET git_dirs 1 git_dir)
+    file(REAL_PATH "${git_toplevel}" git_toplevel)
+    file(REAL_PATH "${PROJECT_SOURCE_DIR}" source_real)
+    if(git_toplevel STREQUAL source_real)  # not a tarball unpacked inside some other repository
+      execute_process(COMMAND "${GIT_EXECUTABLE}" describe --always --dirty WORKING_DIRECTORY "${PROJECT_SOURCE_DIR}"
+                      RESULT_VARIABLE git_result OUTPUT_VARIABLE git_describe ERROR_QUIET
+                      OUTPUT_STRIP_TRAILING_WHITESPACE)
+      if(git_result EQUAL 0 AND NOT git_describe STREQUAL "")
+        set(RHEODEM_GIT_COMMIT "${git_describe}")
+      endif()
+      foreach(git_file HEAD logs/HEAD)
+        if(EXISTS "${git_dir}/${git_file}")
+          set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${git_dir}/${git_file}")
+        endif()
+      endforeach()
+    endif()
+  endif()
+endif()
+file(RELATIVE_PATH rheodem_scripts_from_bindir "/prefix/${CMAKE_INSTALL_BINDIR}"
+     "/prefix/${CMAKE_INSTALL_DATADIR}/rheodem/scripts")
+set_property(SOURCE src/app/BuildInfo.cpp APPEND PROPERTY COMPILE_DEFINITIONS RHEODEM_VERSION="${PROJECT_VERSION}"
+             RHEODEM_GIT_COMMIT="${RHEODEM_GIT_COMMIT}" RHEODEM_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+             RHEODEM_SCRIPTS_FROM_BINDIR="${rheodem_scripts_from_bindir}")
+message(STATUS "rheodem ${PROJECT_VERSION}, git ${RHEODEM_GIT_COMMIT}")
+
+# `cmake --install build --prefix DIR`: the executable, the scripts it runs (plot_analysis.py, found relative to the
+# executable) with the model and figure scripts, the example scenes, and the documentation.
+install(TARGETS rheodem RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(PROGRAMS scripts/plot_analysis.py scripts/regime_model.py scripts/fit_model.py scripts/plot_regimes.py
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scripts)
+install(FILES scenes/default.toml scenes/physics-test.toml scenes/study.toml scenes/study-microstructure.toml
+        DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scenes)
+install(FILES README.md ARCHITECTURE.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
+install(FILES docs/model.md docs/analysis.md docs/output.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+install(FILES docs/validation/plan.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs/validation)
 
 if(RHEODEM_ENABLE_TESTS)
   enable_testing()

@@ -134,3 +134,12 @@ add_test(NAME "analysis: plot_regimes.py draws the paper's figures from a flow-c
                  ${CMAKE_CURRENT_BINARY_DIR}/work/plot-regimes)
 set_tests_properties("analysis: plot_regimes.py draws the paper's figures from a flow-curve table"
                      PROPERTIES LABELS analysis TIMEOUT 600)
+
+# `cmake --install` into a temporary prefix, moved elsewhere, then the installed rheodem: --version, a 200-sphere run
+# of an installed scene, and analyze with the figures from the installed plot_analysis.py.
+add_test(NAME "install: cmake --install, then the installed rheodem --version, run and analyze with figures"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.py ${CMAKE_COMMAND}
+                 ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/install ${PROJECT_VERSION}
+                 ${RHEODEM_GIT_COMMIT})
+set_tests_properties("install: cmake --install, then the installed rheodem --version, run and analyze with figures"
+                     PROPERTIES LABELS install ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 300)

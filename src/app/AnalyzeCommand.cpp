@@ -15,15 +15,12 @@
 #include "analysis/Microstructure.hpp"
 #include "analysis/Regime.hpp"
 #include "analysis/Rheology.hpp"
+#include "app/BuildInfo.hpp"
 #include "comm/MpiContext.hpp"
 #include "io/AtomicFile.hpp"
 #include "io/Hdf5.hpp"
 #include "io/Json.hpp"
 #include "io/Scene.hpp"
-
-#ifndef RHEODEM_SOURCE_DIR
-#define RHEODEM_SOURCE_DIR "."
-#endif
 
 namespace rheodem::app {
 
@@ -219,7 +216,7 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
                          " (the last is at strain " + std::to_string(gammadot * info.pair_time.back()) +
                          "): run longer or lower --from-strain");
 
-  // Steady-state velocity frames and the averaging window T = 2 d / (γ̇ L_y) (PHYSICS.md, "Velocity correlation").
+  // Steady-state velocity frames and the averaging window T = 2 d / (γ̇ L_y) (docs/model.md §M11).
   std::vector<std::size_t> velocity_frames;
   for (std::size_t k = 0; k < info.frame_step.size(); ++k)
     if (gammadot * info.frame_time[k] >= from_strain - 1e-12) velocity_frames.push_back(k);
@@ -693,11 +690,16 @@ int analyze_command(const AnalyzeOptions& options, comm::MpiContext& mpi) {
     std::fflush(stdout);
 
     if (options.plots) {
-      const std::string script = std::string(RHEODEM_SOURCE_DIR) + "/scripts/plot_analysis.py";
-      if (!std::filesystem::exists(script) || !std::filesystem::exists("/usr/bin/python3")) {
-        std::cout << "rheodem analyze: no figures (" << script << " or /usr/bin/python3 not found)" << std::endl;
+      // The installed copy next to the executable, else the source tree's (app/BuildInfo.hpp).
+      std::string tried;
+      const std::optional<std::string> script = find_script("plot_analysis.py", &tried);
+      if (!script) {
+        std::cout << "rheodem analyze: no figures (plot_analysis.py not found: " << tried << ")" << std::endl;
+      } else if (!std::filesystem::exists("/usr/bin/python3")) {
+        std::cout << "rheodem analyze: no figures (/usr/bin/python3 not found)" << std::endl;
       } else {
-        const std::string command = "/usr/bin/python3 '" + script + "' '" + out_dir + "'";
+        std::cout << "rheodem analyze: figures by " << *script << std::endl;
+        const std::string command = "/usr/bin/python3 '" + *script + "' '" + out_dir + "'";
         if (std::system(command.c_str()) != 0)
           std::cerr << "rheodem analyze: warning: the figures were not made (" << command << " failed)" << std::endl;
       }

@@ -2,7 +2,7 @@
 // `rheodem run --restart DIR/checkpoint.h5 [--set ...]`, `rheodem keys`,
 // `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`, `rheodem analyze RUN.h5 [--from-strain S] [--out
 // DIR]`, `rheodem model --phi LIST --gammadot-hat LIST [--eta-hat LIST] | --table FILE.csv [--params FILE] [--out
-// CSV]`.
+// CSV]`, `rheodem --version`.
 #include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <exception>
@@ -10,6 +10,7 @@
 #include <string>
 
 #include "app/AnalyzeCommand.hpp"
+#include "app/BuildInfo.hpp"
 #include "app/ExportCommand.hpp"
 #include "app/ModelCommand.hpp"
 #include "app/RunCommand.hpp"
@@ -65,6 +66,7 @@ int main(int argc, char** argv) {
   rheodem::comm::MpiContext mpi(argc, argv);
   CLI::App cli{"rheodem: discrete element rheology of dense non-Brownian suspensions"};
   cli.require_subcommand(1);
+  cli.set_version_flag("--version", rheodem::app::version_line(), "print the version and git commit, then exit");
   rheodem::app::RunOptions run;
   auto* run_cmd = cli.add_subcommand("run", "run a scene and write summary.json, stress.csv, final_state.csv");
   run_cmd->add_option("scene", run.scene, "scene file (TOML)");
