@@ -20,7 +20,7 @@ What it fits, each with an uncertainty:
     is reported "not fitted". phi_c is searched in every gap between the data's volume fractions (the side of each
     point must not jump inside one fit) and the best gap kept. Errors: the covariance (J^T J)^-1, scaled by the
     reduced chi^2 when it exceeds 1, and a bootstrap over state points (--bootstrap, default 100) as a check;
- 2. mu(K) (Eq. 8): mu_1, mu_a, mu_b and alpha_k from mu against I_V and I_I (points with gammadot_hat <=
+ 2. mu(K) (Eq. 9): mu_1, mu_a, mu_b and alpha_k from mu against I_V and I_I (points with gammadot_hat <=
     --mu-max-rate, 0.1: the paper excludes higher rates);
  3. the divergence exponents of P (Fig. 7): log-log slopes of P/(eta_hat gammadot) (viscous) and P/gammadot^2
     (inertial) against phi_c - phi and of P (quasistatic) against phi - phi_c, at the fitted phi_c, over points

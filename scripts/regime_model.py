@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-# CM1: Table 1, phi_c = 0.585 and mu(K) of Eq. 8 with alpha = 0.3 (names as in ModelParams / `rheodem model`).
+# CM1: Table 1, phi_c = 0.585 and mu(K) of Eq. 9 with alpha = 0.3 (names as in ModelParams / `rheodem model`).
 TABLE1 = {
     "phi_c": 0.585,
     "alpha_c_hard": 0.021, "beta_c_hard": -2.0,
@@ -91,7 +91,7 @@ def combined_number(i_v, i_i, alpha):
 
 
 def stress_ratio(k, p):
-    """Eq. 8: mu(K) = mu1 + a K^1/2 + b K."""
+    """Eq. 9: mu(K) = mu1 + a K^1/2 + b K."""
     k = np.asarray(k, dtype=float)
     return p["mu_1"] + p["mu_a"] * np.sqrt(k) + p["mu_b"] * k
 

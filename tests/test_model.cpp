@@ -1,5 +1,5 @@
 // The constitutive model (docs/model.md CM1-CM7) against values computed by hand at one state point of each regime,
-// the limits of the blending (Eq. 6), the regime thresholds, validation, and the parameter files.
+// the limits of the blending (Eq. 8), the regime thresholds, validation, and the parameter files.
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <filesystem>
@@ -124,7 +124,7 @@ TEST_CASE("model, soft branch below phi_c: phi = 0.50, gammadot = 0.5, eta = 1e-
   CHECK(m.pressure.fluid == Approx(2.39439e-4).epsilon(kRel));
 }
 
-TEST_CASE("model: the blending limits of Eq. 6", "[model]") {
+TEST_CASE("model: the blending limits of Eq. 8", "[model]") {
   const ModelParams params;
   auto pressure = [&](double phi, double rate, double eta) {
     return analysis::model_pressure({phi, rate, eta}, params);

@@ -1,4 +1,4 @@
-// Tests of generate_packing (PHYSICS.md, "Packing"): species counts and volume fraction from the spec, wrapping,
+// Tests of generate_packing (docs/model.md §M3): species counts and volume fraction from the spec, wrapping,
 // determinism, overlaps checked by brute force over all pairs and periodic images, force balance of jammed packings,
 // absence of crystalline order (global Steinhardt Q6, with the Q6 code itself checked on FCC), and validation of bad
 // specs.

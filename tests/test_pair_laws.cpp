@@ -1,4 +1,5 @@
-// Two-body force laws (Eq. 1, Eq. 2 as in PHYSICS.md) against values derived by hand, and through the pair driver.
+// Two-body force laws (Eq. 1, Eq. 2 as in docs/model.md §M5, §M6) against values derived by hand, and through the pair
+// driver.
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <numbers>

@@ -35,8 +35,8 @@ double exponent(const Point& a, const Point& b, double rate_a, double rate_b) {
 // The viscous case starts both rates from one state pre-sheared to strain 2 at the faster rate: from a random
 // packing the contact network needs a strain of about 1.5 to build up (measured: contact σ_xy/(η γ̇) rises from 0
 // to its plateau of ~8 between strains 0.5 and 1.5 at St = 0.23), and the slow rate is the expensive run.
-// Between St = 0.047 and 0.23 the constitutive model (PHYSICS.md) predicts an exponent of 1.10: the Bagnold part
-// of P_hard is about St times the viscous part.
+// Between St = 0.047 and 0.23 the constitutive model (docs/model.md §M13) predicts an exponent of 1.10: the Bagnold
+// part of P_hard is about St times the viscous part.
 TEST_CASE("viscous regime (phi = 0.50, St < 1): sigma_xy is linear in the shear rate", "[physics]") {
   const std::string fluid = "--set particles.count=1000 --set fluid.eta_hat=2.15e-3";
   const auto prep = test::work_dir("viscous-prep");

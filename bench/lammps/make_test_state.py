@@ -7,7 +7,7 @@ overlaps.  Method: random placement at the target PHI, then steepest descent on 
 harmonic overlap energy with the diameters inflated by 1 % (stopped as soon as no
 pair overlaps with diameters inflated by 0.1 %, so every surface gap ends up > 0.1 % of
 the contact distance: no initial contacts).  Velocities follow the simple-shear profile u = gammadot (y - Ly/2) e_x and
-angular velocity -gammadot/2 about z (PHYSICS.md, "Simple shear").
+angular velocity -gammadot/2 about z (docs/model.md §M3).
 
 Writes STATE.csv with header id,diameter,x,y,z,vx,vy,vz,wx,wy,wz (positions in [0,L))
 and prints the box edge L so that it can be passed to lammps_compare.py --box L L L.

@@ -81,15 +81,15 @@ ModelPressure model_pressure(const StatePoint& point, const ModelParams& params)
   const double rate = point.gammadot_hat, eta = point.eta_hat;
   ModelPressure p;
   p.below_jamming = point.phi < params.phi_c;
-  // CM2, Eq. 4c: the soft branch exists on both sides (β_soft = 0: no φ dependence as γ̂̇ → 1; std::pow(0, 0) = 1
+  // CM2, Eq. 6c: the soft branch exists on both sides (β_soft = 0: no φ dependence as γ̂̇ → 1; std::pow(0, 0) = 1
   // keeps it finite at φ = φ_c).
   p.soft_contact = params.alpha_c_soft * std::pow(dphi, params.beta_c_soft) * std::sqrt(rate);
   p.soft_fluid = params.alpha_f_soft * eta * std::pow(dphi, params.beta_f_soft) * rate;
   if (p.below_jamming) {
-    // CM2, Eq. 4a: Bagnold contact term ∝ γ̂̇² and viscous fluid term ∝ η̂_f γ̂̇, both diverging at φ_c.
+    // CM2, Eq. 6a: Bagnold contact term ∝ γ̂̇² and viscous fluid term ∝ η̂_f γ̂̇, both diverging at φ_c.
     p.hard_contact = params.alpha_c_hard * std::pow(dphi, params.beta_c_hard) * rate * rate;
     p.hard_fluid = params.alpha_f_hard * eta * std::pow(dphi, params.beta_f_hard) * rate;
-    // CM3, Eq. 6 (φ < φ_c): the harmonic blend, the smaller branch sets P̂. CM6: P̂ is homogeneous of degree 1 in
+    // CM3, Eq. 8 (φ < φ_c): the harmonic blend, the smaller branch sets P̂. CM6: P̂ is homogeneous of degree 1 in
     // the four terms, so (Euler) P̂ = u_hard P̂_hard + u_soft P̂_soft with u_hard = (P̂_soft/(P̂_hard + P̂_soft))² and
     // u_soft = (P̂_hard/(P̂_hard + P̂_soft))² = ∂P̂/∂P̂_branch; each term carries its branch's weight.
     const double sum = p.hard() + p.soft();
@@ -99,7 +99,7 @@ ModelPressure model_pressure(const StatePoint& point, const ModelParams& params)
       p.fluid = u_hard * p.hard_fluid + u_soft * p.soft_fluid;
     }
   } else {
-    // CM2, Eq. 4b and CM3, Eq. 6 (φ ≥ φ_c): the rate-independent quasistatic term plus the soft branch.
+    // CM2, Eq. 6b and CM3, Eq. 8 (φ ≥ φ_c): the rate-independent quasistatic term plus the soft branch.
     p.quasistatic = params.alpha_qs * std::pow(dphi, params.beta_qs);
     p.total = p.quasistatic + p.soft();
     p.fluid = p.soft_fluid;
@@ -124,7 +124,7 @@ ModelPrediction predict(const StatePoint& point, const ModelParams& params) {
   m.st = point.eta_hat > 0.0 ? point.gammadot_hat / point.eta_hat : kInfinity;
   m.pressure = model_pressure(point, params);
   const double p = m.pressure.total;
-  // CM4: I_V = η̂_f γ̂̇/P̂ and I_I = γ̂̇/√P̂ (PHYSICS.md "Dimensionless groups"); P̂ = 0 only with all prefactors 0.
+  // CM4: I_V = η̂_f γ̂̇/P̂ and I_I = γ̂̇/√P̂ (docs/model.md §M2); P̂ = 0 only with all prefactors 0.
   m.i_v = p > 0.0 ? point.eta_hat * point.gammadot_hat / p : kInfinity;
   m.i_i = p > 0.0 ? point.gammadot_hat / std::sqrt(p) : kInfinity;
   m.k = combined_number(m.i_v, m.i_i, params);

@@ -1,8 +1,8 @@
-// The constitutive model of Ness & Sun, Section V (Eqs. 4–7, Table 1): the pressure of each flow branch, their
-// blending, the stress ratio μ(K) and the quantities that follow from them. docs/model.md, "The constitutive model",
-// states every equation with the section numbers (CM1–CM7) that the comments below cite.
+// The constitutive model of Ness & Sun, Section V (Eqs. 6–9, Table 1): the pressure of each flow branch, their
+// blending, the stress ratio μ(K) and the quantities that follow from them. docs/model.md §M13, "The constitutive
+// model", states every equation with the section numbers (CM1–CM7) that the comments below cite.
 //
-// Everything is in the paper's k_n scaling (PHYSICS.md "Units"): P̂ = P d/k_n, γ̂̇ = γ̇ sqrt(ρ d³/k_n),
+// Everything is in the paper's k_n scaling (docs/model.md §M1, §M2): P̂ = P d/k_n, γ̂̇ = γ̇ sqrt(ρ d³/k_n),
 // η̂_f = η_f/sqrt(k_n ρ d). Pure functions of a state point and a parameter set, no state, no MPI.
 #pragma once
 
@@ -11,7 +11,7 @@
 
 namespace rheodem::analysis {
 
-/// The model's parameters (CM1). Defaults are Table 1, φ_c = 0.585 and the stress-ratio law of Eq. 8 with α = 0.3.
+/// The model's parameters (CM1). Defaults are Table 1, φ_c = 0.585 and the stress-ratio law of Eq. 9 with α = 0.3.
 struct ModelParams {
   double phi_c = 0.585;         ///< jamming volume fraction
   double alpha_c_hard = 0.021;  ///< hard branch, contact (inertial, Bagnold) prefactor
@@ -24,7 +24,7 @@ struct ModelParams {
   double beta_c_soft = 0.0;     ///< soft branch, contact exponent of |φ−φ_c|
   double alpha_f_soft = 0.55;   ///< soft branch, fluid prefactor (η̂_f γ̂̇)
   double beta_f_soft = 0.0;     ///< soft branch, fluid exponent of |φ−φ_c|
-  double mu_1 = 0.38;           ///< μ(K) = μ1 + a K^½ + b K (Eq. 8)
+  double mu_1 = 0.38;           ///< μ(K) = μ1 + a K^½ + b K (Eq. 9)
   double mu_a = 1.2;
   double mu_b = 0.5;
   double alpha_k = 0.3;      ///< K = I_V + α I_I²
@@ -57,12 +57,12 @@ void validate(const StatePoint& point);
 /// The model's pressure terms (CM2) and the blended total (CM3), in k_n/d. Terms of the branch the side of φ_c
 /// does not use are zero: the hard branch only below φ_c, the quasistatic term only at and above it.
 struct ModelPressure {
-  double hard_contact = 0.0;  ///< α^c_hard |φ−φ_c|^β^c_hard γ̂̇²        (Eq. 4a, contact)
-  double hard_fluid = 0.0;    ///< α^f_hard η̂_f |φ−φ_c|^β^f_hard γ̂̇     (Eq. 4a, fluid)
-  double quasistatic = 0.0;   ///< α_QS |φ−φ_c|^β_QS                     (Eq. 4b)
-  double soft_contact = 0.0;  ///< α^c_soft |φ−φ_c|^β^c_soft γ̂̇^½       (Eq. 4c, contact)
-  double soft_fluid = 0.0;    ///< α^f_soft η̂_f |φ−φ_c|^β^f_soft γ̂̇     (Eq. 4c, fluid)
-  double total = 0.0;  ///< P̂ blended (Eq. 6): P̂_QS + P̂_soft at φ ≥ φ_c, (P̂_hard⁻¹ + P̂_soft⁻¹)⁻¹ below
+  double hard_contact = 0.0;  ///< α^c_hard |φ−φ_c|^β^c_hard γ̂̇²        (Eq. 6a, contact)
+  double hard_fluid = 0.0;    ///< α^f_hard η̂_f |φ−φ_c|^β^f_hard γ̂̇     (Eq. 6a, fluid)
+  double quasistatic = 0.0;   ///< α_QS |φ−φ_c|^β_QS                     (Eq. 6b)
+  double soft_contact = 0.0;  ///< α^c_soft |φ−φ_c|^β^c_soft γ̂̇^½       (Eq. 6c, contact)
+  double soft_fluid = 0.0;    ///< α^f_soft η̂_f |φ−φ_c|^β^f_soft γ̂̇     (Eq. 6c, fluid)
+  double total = 0.0;  ///< P̂ blended (Eq. 8): P̂_QS + P̂_soft at φ ≥ φ_c, (P̂_hard⁻¹ + P̂_soft⁻¹)⁻¹ below
   double fluid = 0.0;          ///< the fluid part of P̂ (CM6, rheodem's split of the blend; not in the paper)
   bool below_jamming = false;  ///< φ < φ_c
   double hard() const { return hard_contact + hard_fluid; }
@@ -76,7 +76,7 @@ ModelPressure model_pressure(const StatePoint& point, const ModelParams& params)
 /// K = I_V + α I_I² (CM4; Trulsson et al.'s combination with Ness & Sun's α).
 double combined_number(double i_v, double i_i, const ModelParams& params);
 
-/// μ(K) = μ1 + a K^½ + b K (Eq. 8, CM4).
+/// μ(K) = μ1 + a K^½ + b K (Eq. 9, CM4).
 double stress_ratio(double k, const ModelParams& params);
 
 /// The flow regime (CM7) and the comparison that decided it, with its numbers.

@@ -1,4 +1,4 @@
-// Microstructure of a sheared suspension (PHYSICS.md, "Microstructure"; the paper's Section IV): fabric tensors
+// Microstructure of a sheared suspension (docs/model.md §M11; the paper's Section IV): fabric tensors
 // of the contact and lubrication networks, radial distributions of pair forces and relative velocities in the
 // flow–gradient plane, and the spatial correlation of window-averaged fluctuating velocities.
 //

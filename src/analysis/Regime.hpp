@@ -1,4 +1,4 @@
-// The flow regime the constitutive model puts a state point in (docs/model.md CM7; PHYSICS.md "Flow regimes").
+// The flow regime the constitutive model puts a state point in (docs/model.md §M13, CM7).
 #pragma once
 
 #include "analysis/ConstitutiveModel.hpp"

@@ -1,4 +1,4 @@
-// Steady-state rheology from the stress time series (PHYSICS.md, "Stress" and "Dimensionless groups").
+// Steady-state rheology from the stress time series (docs/model.md §M9, §M10 and §M2).
 //
 // In simulation units σ̂ = σ, γ̂̇ = γ̇ and η̂_f = η_f, so
 //   η_s = σ_xy / (η_f γ̇),  μ = σ_xy / P,  I_V = η_f γ̇ / P,  I_I = γ̇ d / sqrt(P / ρ)  (d = ρ = 1),

@@ -1,4 +1,4 @@
-// `rheodem model`: the constitutive model of Ness & Sun, Section V (docs/model.md "The constitutive model") at
+// `rheodem model`: the constitutive model of Ness & Sun, Section V (docs/model.md §M13, "The constitutive model") at
 // state points given as lists/ranges or as a CSV table; prints a table and writes CSV.
 //
 //   rheodem model --phi 0.5,0.55 --gammadot-hat 1e-5:1:11:log [--eta-hat 2.15e-3] [--out FILE.csv]

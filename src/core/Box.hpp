@@ -1,4 +1,4 @@
-// The sheared triclinic periodic box (PHYSICS.md, "Simple shear in a sheared periodic box").
+// The sheared triclinic periodic box (docs/model.md §M7).
 //
 // Lattice vectors a1 = (Lx, 0, 0), a2 = (xy, Ly, 0), a3 = (0, 0, Lz), with tilt xy = γ Ly. A point with fractional
 // coordinates s maps to

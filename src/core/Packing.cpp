@@ -1,4 +1,4 @@
-// Random bidisperse packings (PHYSICS.md, "Packing"): an ideal gas quenched by FIRE minimisation of the overlap energy.
+// Random bidisperse packings (docs/model.md §M3): an ideal gas quenched by FIRE minimisation of the overlap energy.
 //
 // Method
 //   1. Species: N_l = round(N / (1 + ratio³)) large spheres (clamped to [1, N − 1]), the rest small, so the two

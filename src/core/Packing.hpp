@@ -1,4 +1,4 @@
-// Random bidisperse packings at a target volume fraction (PHYSICS.md, "Packing").
+// Random bidisperse packings at a target volume fraction (docs/model.md §M3).
 //
 // Diameters d_s = 1 and d_l = size_ratio, equal total volume of the two species (N_s / N_l = size_ratio³), placed at
 // random in a periodic orthogonal box whose volume gives exactly the target φ = Σ π d_i³ / 6 / V. The result is

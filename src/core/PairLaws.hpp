@@ -1,8 +1,8 @@
 // The two pair laws, contact (Eq. 2) and lubrication (Eq. 1), as small pure evaluators.
 //
-// Convention (PHYSICS.md): for a pair (i, j), r_ij = x_i − x_j, n = r_ij / |r_ij| points from j to i, the surface gap
-// is h = |r_ij| − (r_i + r_j) and d_ij = d_i d_j / (d_i + d_j). Each evaluator returns the force on i; the force on
-// j is its negative. A tangential force F^t on i acting at the contact point gives the torques
+// Convention (docs/model.md §M4): for a pair (i, j), r_ij = x_i − x_j, n = r_ij / |r_ij| points from j to i, the
+// surface gap is h = |r_ij| − (r_i + r_j) and d_ij = d_i d_j / (d_i + d_j). Each evaluator returns the force on i; the
+// force on j is its negative. A tangential force F^t on i acting at the contact point gives the torques
 //     τ_i = r_i (−n) × F^t,   τ_j = r_j (−n) × F^t
 // (the same vector scaled by each radius: the force on j is −F^t and acts at +r_j n from j's centre).
 // The relative surface velocity at the gap is v_ij = v_i − v_j − (r_i ω_i + r_j ω_j) × n.
@@ -43,10 +43,10 @@ struct ContactForce {
   bool sliding = false;
 };
 
-/// Eq. 2 for an overlapping pair (g.h < 0). `ut` is the pair's elastic tangential displacement, updated in place:
-/// turned into the current contact plane (keeping its length, so a rigidly rotating contact keeps its history),
-/// incremented by the tangential surface velocity × dt, and rescaled to the Coulomb cap on sliding.
-/// With `Friction` false the tangential part is zero and `ut` is untouched.
+/// Eq. 2 (docs/model.md §M5) for an overlapping pair (g.h < 0). `ut` is the pair's elastic tangential displacement,
+/// updated in place: turned into the current contact plane (keeping its length, so a rigidly rotating contact keeps its
+/// history), incremented by the tangential surface velocity × dt, and rescaled to the Coulomb cap on sliding. With
+/// `Friction` false the tangential part is zero and `ut` is untouched.
 template <bool Friction>
 inline ContactForce contact_force(const PairGeometry& g, const Vec3& v_surface, const ContactParams& p, double dt,
                                   Vec3& ut) {
@@ -78,7 +78,8 @@ struct LubricationForce {
   Vec3 tangential;
 };
 
-/// Eq. 1 (as corrected in PHYSICS.md) for a pair with g.h < h_outer d_ij, h clamped below at h_inner d_ij:
+/// Eq. 1 with the corrections of docs/model.md §M6, for a pair with g.h < h_outer d_ij and h clamped below at
+/// h_inner d_ij:
 ///   F^{l,n} = −(3π η d_ij² / 2h) ((v_i − v_j)·n) n
 ///   F^{l,t} = −(4π η d_ij / 5) (1 + d_ij/(d_i+d_j) + ((d_i−d_j)/(d_i+d_j))²) ln(d_ij / h) (I − nn)·v_t
 /// where v_t is the relative surface velocity (p.surface_velocity) or the translational v_i − v_j.

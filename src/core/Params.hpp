@@ -1,4 +1,4 @@
-// Immutable engine parameters, in simulation units (PHYSICS.md, "Units": d_s = 1, ρ = 1, k_n = 1, so γ̇ = γ̂̇,
+// Immutable engine parameters, in simulation units (docs/model.md §M1: d_s = 1, ρ = 1, k_n = 1, so γ̇ = γ̂̇,
 // η_f = η̂_f and σ = σ̂). The io layer parses a scene into this struct once and passes it down; nothing here is global.
 #pragma once
 
@@ -6,7 +6,7 @@
 
 namespace rheodem::core {
 
-/// Contact law, Eq. 2: F^n = k_n δ n, F^t = −k_t u^t with |F^t| ≤ μ_p |F^n|.
+/// Contact law, Eq. 2 (docs/model.md §M5): F^n = k_n δ n, F^t = −k_t u^t with |F^t| ≤ μ_p |F^n|.
 struct ContactParams {
   double kn = 1.0;
   double kt = 2.0 / 7.0;
@@ -14,7 +14,8 @@ struct ContactParams {
   bool friction() const { return mu_p > 0.0 && kt > 0.0; }
 };
 
-/// Lubrication law, Eq. 1, active for 0 < h < h_outer d_ij, with h clamped to h_inner d_ij below the inner cut-off.
+/// Lubrication law, Eq. 1 (docs/model.md §M6), active for h < h_outer d_ij (overlapping pairs too), with h clamped
+/// to h_inner d_ij below the inner cut-off.
 struct LubricationParams {
   double eta = 0.0;              ///< η_f (= η̂_f); 0 turns lubrication off
   bool tangential = true;        ///< include F^{l,t}

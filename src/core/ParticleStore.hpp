@@ -18,7 +18,7 @@
 
 namespace rheodem::core {
 
-/// Mass and moment of inertia of a sphere of diameter d at density ρ = 1 (PHYSICS.md, "Units").
+/// Mass and moment of inertia of a sphere of diameter d at density ρ = 1 (docs/model.md §M1).
 inline double sphere_mass(double diameter) {
   return std::numbers::pi * diameter * diameter * diameter / 6.0;
 }

@@ -249,7 +249,7 @@ LammpsData read_lammps_data(const std::string& path) {
     reader.integer(line, 1, "atom-type");
     p.diameter = reader.number(line, 2, "diameter");
     if (!(p.diameter > 0.0)) throw reader.fail(line.number, "diameter must be > 0, found " + line.tokens[2]);
-    // The density (column 4) must be a number, but masses come from ρ = 1 (PHYSICS.md, "Units"): only the diameter
+    // The density (column 4) must be a number, but masses come from ρ = 1 (docs/model.md §M1): only the diameter
     // of a sphere matters to rheodem, whatever densities the file gives.
     reader.number(line, 3, "density");
     const core::Vec3 x{reader.number(line, 4, "x"), reader.number(line, 5, "y"), reader.number(line, 6, "z")};

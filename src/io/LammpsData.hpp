@@ -18,7 +18,7 @@
 //
 // Velocities are taken as given; a file without a Velocities section starts at rest (v = ω = 0), not in the
 // streaming flow that rheodem gives its own packings. Densities are read and ignored: rheodem's masses are those
-// of spheres of density ρ = 1 (PHYSICS.md, "Units"), so only the diameters matter. Atom types and image flags are
+// of spheres of density ρ = 1 (docs/model.md §M1), so only the diameters matter. Atom types and image flags are
 // ignored too (the physical state is the wrapped position; images only count past crossings).
 #pragma once
 

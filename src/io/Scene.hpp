@@ -1,8 +1,8 @@
-// Scenes: TOML files holding every parameter of PHYSICS.md in its dimensionless groups.
+// Scenes: TOML files holding every parameter of the model in its dimensionless groups (docs/model.md §M2).
 //
 // A scene is parsed once, with `--set section.key=value` overrides applied on top, into an immutable Scene that is
 // passed down. Every key is known (an unknown one is an error naming it), every value is type- and range-checked
-// here, before anything is written. docs/scene.md lists the keys; `rheodem keys` prints them.
+// here, before anything is written. `rheodem keys` lists the keys (README.md, "Running a scene", has the table).
 #pragma once
 
 #include <cstdint>
