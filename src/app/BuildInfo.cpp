@@ -4,20 +4,10 @@
 #include <system_error>
 #include <vector>
 
-#ifndef RHEODEM_VERSION
-#define RHEODEM_VERSION "unknown"
-#endif
-#ifndef RHEODEM_GIT_COMMIT
-#define RHEODEM_GIT_COMMIT "unknown"
-#endif
-#ifndef RHEODEM_SOURCE_DIR
-#define RHEODEM_SOURCE_DIR "."
-#endif
-// The installed scripts directory relative to the installed executable's directory (CMakeLists.txt computes it
-// from CMAKE_INSTALL_BINDIR and CMAKE_INSTALL_DATADIR).
-#ifndef RHEODEM_SCRIPTS_FROM_BINDIR
-#define RHEODEM_SCRIPTS_FROM_BINDIR "../share/rheodem/scripts"
-#endif
+// RHEODEM_VERSION, RHEODEM_GIT_COMMIT, RHEODEM_SOURCE_DIR and RHEODEM_SCRIPTS_FROM_BINDIR (the installed scripts
+// directory relative to the installed executable's, from CMAKE_INSTALL_BINDIR and CMAKE_INSTALL_DATADIR), written
+// by CMakeLists.txt at configure time into the build tree.
+#include "app/BuildInfoValues.hpp"
 
 namespace rheodem::app {
 

@@ -3,8 +3,8 @@
 //
 // The version is CMake's PROJECT_VERSION; the commit is `git describe --always --dirty` of the source tree when CMake
 // last configured it (a commit in the tree makes the next build reconfigure; uncommitted edits alone do not), or
-// "unknown" when the sources are not a git checkout. Both are compile definitions of BuildInfo.cpp only, so a new
-// commit recompiles this one file.
+// "unknown" when the sources are not a git checkout. Both come from a header CMake generates for BuildInfo.cpp
+// alone, so a new commit recompiles this one file.
 //
 // Scripts are looked up first in the installed layout, relative to the executable (bin/rheodem →
 // share/rheodem/scripts, the layout `cmake --install` makes), then in the source tree the executable was built from,
