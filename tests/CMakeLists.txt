@@ -156,3 +156,12 @@ add_test(NAME "slurm: a campaign as a job array, SIGTERM, checkpoint, requeue, c
 set_tests_properties("slurm: a campaign as a job array, SIGTERM, checkpoint, requeue, collect"
                      PROPERTIES LABELS slurm PROCESSORS 2 SKIP_RETURN_CODE 77 TIMEOUT 300
                                 ENVIRONMENT "${RHEODEM_TEST_ENV}")
+
+# `cmake --install` into a temporary prefix, moved elsewhere, then the installed rheodem: --version, a 200-sphere run
+# of an installed scene, and analyze with the figures from the installed plot_analysis.py.
+add_test(NAME "install: cmake --install, then the installed rheodem --version, run and analyze with figures"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.py ${CMAKE_COMMAND}
+                 ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/install ${PROJECT_VERSION}
+                 ${RHEODEM_GIT_COMMIT})
+set_tests_properties("install: cmake --install, then the installed rheodem --version, run and analyze with figures"
+                     PROPERTIES LABELS install ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 300)

@@ -1,4 +1,4 @@
-// When is a sheared run steady, and when is it accurate enough to stop (docs/model.md, "Steady state")?
+// When is a sheared run steady, and when is it accurate enough to stop (docs/model.md §M12)?
 //
 // The end of the start-up transient is found with MSER-5 (White, Simulation 69, 323 (1997); White, Cobb & Spratt,
 // Proc. Winter Simulation Conf. 2000, 755): the series is cut into batch means of 5 samples Z_1..Z_m, and the

@@ -2,7 +2,8 @@
 // `rheodem run --restart DIR/checkpoint.h5 [--set ...]`, `rheodem keys`,
 // `rheodem export RUN.h5 --lammps-dump OUT.dump [--frames a:b:c]`, `rheodem analyze RUN.h5 [--from-strain S] [--out
 // DIR]`, `rheodem model --phi LIST --gammadot-hat LIST [--eta-hat LIST] | --table FILE.csv [--params FILE] [--out
-// CSV]`, `rheodem sweep SWEEP.toml|DIR ...` (campaigns: app/SweepCommand.hpp), `rheodem collect DIR`.
+// CSV]`, `rheodem sweep SWEEP.toml|DIR ...` (campaigns: app/SweepCommand.hpp), `rheodem collect DIR`,
+// `rheodem --version`.
 #include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <exception>
@@ -12,6 +13,7 @@
 #include <string_view>
 
 #include "app/AnalyzeCommand.hpp"
+#include "app/BuildInfo.hpp"
 #include "app/CollectCommand.hpp"
 #include "app/ExportCommand.hpp"
 #include "app/ModelCommand.hpp"
@@ -109,6 +111,7 @@ int main(int argc, char** argv) {
   const int rank = mpi_context ? mpi_context->rank() : 0;
   CLI::App cli{"rheodem: discrete element rheology of dense non-Brownian suspensions"};
   cli.require_subcommand(1);
+  cli.set_version_flag("--version", rheodem::app::version_line(), "print the version and git commit, then exit");
   rheodem::app::RunOptions run;
   auto* run_cmd = cli.add_subcommand("run", "run a scene and write summary.json, stress.csv, final_state.csv");
   run_cmd->add_option("scene", run.scene, "scene file (TOML)");
