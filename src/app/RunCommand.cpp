@@ -64,7 +64,7 @@ InitialState make_initial_state(const io::Scene& scene) {
   if (scene.box_lengths) spec.aspect = *scene.box_lengths;
   const core::Packing packing = core::generate_packing(spec);
   init.lengths = packing.lengths;
-  // Start in the streaming flow: v = u(y), ω = −γ̇/2 e_z (docs/model.md §M7).
+  // Start in the streaming flow: v = u(y), ω = −γ̇/2 e_z (docs/model.md §M3).
   const core::Box box(init.lengths, scene.gammadot_hat, 0.0);
   for (std::size_t i = 0; i < packing.positions.size(); ++i) {
     core::ParticleState p;
