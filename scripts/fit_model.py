@@ -21,7 +21,7 @@ What it fits, each with an uncertainty:
     point must not jump inside one fit) and the best gap kept. Errors: the covariance (J^T J)^-1, scaled by the
     reduced chi^2 when it exceeds 1, and a bootstrap over state points (--bootstrap, default 100) as a check;
  2. mu(K) (Eq. 9): mu_1, mu_a, mu_b and alpha_k from mu against I_V and I_I (points with gammadot_hat <=
-    --mu-max-rate, 0.1: the paper excludes higher rates);
+    --mu-max-rate, 0.1: the paper excludes higher rates), all four >= 0 so that mu(K) rises with K;
  3. the divergence exponents of P (Fig. 7): log-log slopes of P/(eta_hat gammadot) (viscous) and P/gammadot^2
     (inertial) against phi_c - phi and of P (quasistatic) against phi - phi_c, at the fitted phi_c, over points
     where that term carries >= --purity (0.9) of P (the paper's St = 0.1 and St = 10 sets qualify);
@@ -279,7 +279,10 @@ def fit_mu(table, max_rate, min_points, samples, rng, notes):
         return {"status": f"not fitted: {mu.size} point(s) with mu, I_V, I_I at gammadot_hat <= {max_rate:g} "
                           f"(need >= {max(min_points, 6)})", "points": int(mu.size)}
     x0 = np.array([rm.TABLE1[n] for n in rm.MU_PARAMETERS])
-    bounds = ([-5.0, -20.0, -20.0, 0.0], [5.0, 20.0, 20.0, 50.0])
+    # mu(K) must rise with K (a friction law: more agitation, more friction, docs/model.md CM5), so the coefficients of
+    # K^1/2 and K are kept non-negative; unbounded, sparse data at low K let a negative mu_b pull mu(K) below zero at
+    # the high rates the fit leaves out, and the model's sigma_xy = mu P with it.
+    bounds = ([0.0, 0.0, 0.0, 0.0], [5.0, 20.0, 20.0, 50.0])
     res = least_squares(mu_residuals, x0, args=(mu, err, iv, ii), bounds=bounds, x_scale="jac")
     cov, chi2, red, scale = covariance(res, mu.size - 4)
     values = dict(zip(rm.MU_PARAMETERS, map(float, res.x)))
@@ -635,7 +638,7 @@ def run(args):
               "plateau": phi_c_from_plateau(used, sigma, srows, srel, args.plateau_rates, args.plateau_slope),
               "pressure_divergence": phi_c_from_divergence(sets, params["phi_c"], args.min_points),
               "xi": phi_c_from_xi(used) if rm.has_values(used, "xi") else {"status": "not fitted: no xi column"}}
-    return {"source": os.path.abspath(args.table), "rows": table["_rows"],
+    return {"source": args.table, "rows": table["_rows"],
             "excluded_unsteady": int(np.count_nonzero(~steady)), "pressure": pf,
             "regime_points": {r: int(np.count_nonzero(regime == r)) for r in rm.REGIMES},
             "bootstrap": {"samples": done, "failed": failed, "seed": args.seed},

@@ -137,6 +137,14 @@ add_test(NAME "analysis: plot_regimes.py draws the paper's figures from a flow-c
 set_tests_properties("analysis: plot_regimes.py draws the paper's figures from a flow-curve table"
                      PROPERTIES LABELS analysis TIMEOUT 600)
 
+# scripts/study_results.py: tiny real campaigns stored, restored and regenerated; then the study's own store
+# regenerated into a temporary directory must give the tables and fit committed under docs/validation/.
+add_test(NAME "analysis: study_results.py stores, restores and regenerates the study's tables and figures"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/analysis/test_study_results.py $<TARGET_FILE:rheodem>
+                 ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/study-results)
+set_tests_properties("analysis: study_results.py stores, restores and regenerates the study's tables and figures"
+                     PROPERTIES LABELS "analysis;campaign" ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+
 # Campaigns: `rheodem sweep` (bad sweep files; a local campaign on 1 and 2 workers, SIGKILLed and resumed, equal to an
 # uninterrupted one; a failing run; runs on 2 ranks) and `rheodem collect` (the ensemble arithmetic by hand).
 foreach(part IN ITEMS bad-sweeps ensemble local)
