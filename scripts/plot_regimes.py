@@ -30,6 +30,8 @@ Figures (FIGDIR/…; a figure whose columns are absent is skipped with a one-lin
   fig8_stress_ratio.png           mu vs K = I_V + 0.3 I_I^2 with the paper's mu(K) and Trulsson et al.'s
                                   (scripts/regime_model.py TRULSSON: form of PRL 109, 118305 (2012), constants
                                   assumed); with --fit, a panel against the refit K and mu(K)    [mu or sigma_xy]
+  fig9_radial_by_regime.png       the radial distributions of the contact and lubrication force magnitudes around
+                                  a sphere, one analysed point per regime (radial.csv beside analysis.json)
 Error bars are the table's q_err (q_stderr); for sigma^F/sigma the two errors are combined as if independent.
 
 A malformed table, --fit file or analysis.json is one line 'plot_regimes.py: error: ...' on stderr and exit 2,
@@ -37,6 +39,7 @@ before any figure is written; a figure that cannot be written is exit 1. Each PN
 and renamed (a figure is the old one or the complete new one). Prints each figure written with what it shows.
 """
 import argparse
+import csv
 import json
 import math
 import os
@@ -539,6 +542,51 @@ def fig8(ctx, out):
     return f"{np.count_nonzero(ok)} points, {len(panels)} panel(s)", None
 
 
+def read_radial(path):
+    """theta, contact and lubrication force columns of an analysis radial.csv."""
+    try:
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        cols = {k: np.array([float(r[k]) for r in rows]) for k in ("theta", "contact_force", "lubrication_force")}
+    except (OSError, KeyError, ValueError, TypeError) as e:
+        raise rm.InputError(f"{path}: not a radial.csv of rheodem analyze: {e}")
+    if not rows:
+        raise rm.InputError(f"{path}: no rows")
+    return cols
+
+
+def fig9(ctx, out):
+    """Radial distributions of the contact and lubrication force magnitudes, one state point per regime (the
+    analysed point of that regime with the lowest St, then phi), each curve scaled by its maximum."""
+    chosen = {}
+    for r in sorted(getattr(ctx, "records", []), key=lambda r: (r["gammadot_hat"] / r["eta_hat"], r["phi"])):
+        if r["radial"] and r["regime"] in rm.REGIMES and r["regime"] not in chosen:
+            chosen[r["regime"]] = r
+    if not chosen:
+        return None, "no analysis.json with a radial.csv beside it (--analysis-dir)"
+    regimes = [g for g in rm.REGIMES if g in chosen]
+    fig, axes = plt.subplots(1, len(regimes), subplot_kw={"projection": "polar"},
+                             figsize=(3.6 * len(regimes), 4.2), squeeze=False)
+    described = []
+    for ax, regime in zip(axes[0], regimes):
+        r = chosen[regime]
+        radial = read_radial(r["radial"])
+        theta = np.mod(radial["theta"], 2 * np.pi)
+        order = np.argsort(theta)
+        for column, label, style in (("contact_force", "contact", "-"), ("lubrication_force", "lubrication", "--")):
+            v = radial[column][order]
+            if np.nanmax(np.abs(v)) > 0:
+                v = v / np.nanmax(np.abs(v))
+            ax.plot(np.append(theta[order], theta[order][0] + 2 * np.pi), np.append(v, v[0]), ls=style, lw=1.6,
+                    label=label)
+        ax.set_yticklabels([])
+        ax.set_title(f"{regime}\nphi = {fmt(r['phi'])}, St = {fmt(r['gammadot_hat'] / r['eta_hat'])}", fontsize=9)
+        described.append(f"{regime} (phi = {fmt(r['phi'])})")
+    axes[0][0].legend(loc="lower left", bbox_to_anchor=(-0.3, -0.25), fontsize=8, frameon=False)
+    finish(fig, out, "Radial distributions of the pair forces, one point per regime (|F| / max)")
+    return ", ".join(described), None
+
+
 # ----------------------------------------------------------------------------------------------- inputs
 MICRO = ("A12_contact", "A12_lubrication", "xi")
 
@@ -559,6 +607,9 @@ def analysis_records(directory):
                                                 ("phi", "gammadot_hat", "eta_hat")):
             raise rm.InputError(f"{path}: no numeric phi, gammadot_hat and eta_hat")
         rec = {k: float(doc[k]) for k in ("phi", "gammadot_hat", "eta_hat")}
+        regime = doc.get("regime")
+        rec["regime"] = regime.get("name") if isinstance(regime, dict) else None
+        rec["radial"] = os.path.join(root, "radial.csv") if "radial.csv" in files else None
         for name, keys in (("A12_contact", ("fabric", "contact", "A12")),
                            ("A12_lubrication", ("fabric", "lubrication", "A12")), ("xi", ("correlation", "xi"))):
             node = doc
@@ -611,6 +662,7 @@ FIGURES = (
     ("fig6_correlation_length.png", fig6),
     ("fig7_pressure_divergence.png", fig7),
     ("fig8_stress_ratio.png", fig8),
+    ("fig9_radial_by_regime.png", fig9),
 )
 
 
@@ -626,7 +678,9 @@ def load(args):
         if not os.path.isdir(args.analysis_dir):
             raise rm.InputError(f"{args.analysis_dir}: not a directory")
         records = analysis_records(args.analysis_dir)
-    return Context(t, fit, micro_table(t, records), args), int(np.count_nonzero(~steady)), len(records)
+    ctx = Context(t, fit, micro_table(t, records), args)
+    ctx.records = records
+    return ctx, int(np.count_nonzero(~steady)), len(records)
 
 
 def main(argv=None):

@@ -6,7 +6,7 @@
   /usr/bin/python3 scripts/study_results.py regenerate [--rheodem BIN] [--out DIR]   # every table and figure
 
 A campaign's large files (run.h5, checkpoints) never enter the repository; what does is each finished run's
-summary.json (and analysis.json where `rheodem analyze` ran), which is all `rheodem collect` and the figures read.
+summary.json (and analysis.json and radial.csv where `rheodem analyze` ran), which is all `rheodem collect` and the figures read.
 `store` copies those of every completed run; `restore` copies them back into a campaign expanded on a fresh machine
 (`rheodem sweep jobs/study/SET.toml --out CAMPAIGN_DIR`), where `rheodem sweep --run` then finds those runs done
 (their scene hashes match the manifest) and runs only the rest. docs/validation/plan.md has the sets.
@@ -28,7 +28,7 @@ import subprocess
 import sys
 import tempfile
 
-KEPT = ("summary.json", "analysis.json")
+KEPT = ("summary.json", "analysis.json", "radial.csv")
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 STORE = os.environ.get("RHEODEM_STUDY_STORE", os.path.join(ROOT, "docs", "validation", "runs"))
 SWEEPS = os.environ.get("RHEODEM_STUDY_SWEEPS", os.path.join(ROOT, "jobs", "study"))
