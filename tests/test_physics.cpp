@@ -90,3 +90,31 @@ TEST_CASE("quasistatic regime (phi = 0.62 > phi_c): sigma_xy is rate independent
   INFO("sigma_xy " << slow.sigma_xy << " -> " << fast.sigma_xy << ", exponent " << b);
   CHECK(std::abs(b) < 0.15);
 }
+
+// At γ̂̇ = 0.3 (the soft end of the study, St = 140) the study measured μ ≈ 2.0 at every φ from 0.48 to 0.64
+// (docs/validation.md). The cause, isolated here: the stress ratio is set by the normal lubrication of the pairs
+// that overlap, whose gap the law clamps at h_inner d_ij (docs/model.md §M6), and not by friction. Measured at
+// N = 1000, φ = 0.54, strain 3: μ = 1.20 at h_inner = 3e-3, 1.79 at 1e-3, 2.34 at 3e-4; 1.83 with μ_p = 0.
+TEST_CASE("soft end (gammadot_hat = 0.3): mu is set by the lubrication clamp of overlapping pairs, not by friction",
+          "[physics]") {
+  const std::string common =
+      "--set particles.count=1000 --set packing.phi=0.54 --set fluid.eta_hat=2.15e-3 --set shear.gammadot_hat=0.3 "
+      "--set run.strain=3 --set run.discard_strain=1";
+  const auto mu_of = [&](const std::string& name, const std::string& sets) {
+    const auto dir = test::work_dir(name);
+    const auto r = test::run_rheodem("run '" + test::scene_path("physics-test.toml") + "' " + common + " " + sets +
+                                         " --out '" + (dir / "out").string() + "' --set run.progress_seconds=0",
+                                     dir);
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    return test::json_number(test::slurp(dir / "out" / "summary.json"), "mu");
+  };
+  const double wide_clamp = mu_of("soft-clamp-3e-3", "--set fluid.h_inner=3e-3");
+  const double narrow_clamp = mu_of("soft-clamp-3e-4", "--set fluid.h_inner=3e-4");
+  const double frictional = mu_of("soft-friction", "--set contact.mu_p=1");
+  const double frictionless = mu_of("soft-frictionless", "--set contact.mu_p=0");
+  INFO("mu: h_inner 3e-3 " << wide_clamp << ", 3e-4 " << narrow_clamp << "; mu_p 1 " << frictional << ", 0 "
+                           << frictionless);
+  CHECK(narrow_clamp / wide_clamp > 1.5);
+  CHECK(frictionless / frictional == Approx(1.0).margin(0.15));
+}
