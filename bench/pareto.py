@@ -1,0 +1,236 @@
+#!/usr/bin/python3
+"""Run time against error, per flow regime: where the automatic time step sits on the Pareto front.
+
+  /usr/bin/python3 bench/pareto.py [--rheodem BIN] [--out DIR] [--regimes viscous,inertial,quasistatic,
+      intermediate,soft-viscous] [--seeds 6] [--count 1000] [--workers 2] [--variants dt,skin,cadence,cutoff]
+
+For each regime's state point (REGIMES below, N = --count) and each seed, one preparation run shears a fresh packing
+to a strain of PREP (the start-up transient), and every variant then continues from that same state for a strain
+of RUN (the first DISCARD of it discarded):
+
+  reference        dt = dt_auto / 4 (the converged reference)
+  dt x F           F in {0.5, 1, 2, 4}: the automatic step (dt_auto, src/core/TimeStep.cpp) and multiples
+  skin S           run.skin in {0.05, 0.3} (default 0.1)
+  cadence K        run.sample_every in {10, 200} (default 50)
+  cutoff 0.1       fluid.h_outer = 0.1 d_ij instead of 0.05 (the paper says the cut-off changes nothing)
+
+Variants from one preparation share their start, so each seed gives a paired difference against its reference;
+the error of a variant is the mean over seeds of (q_variant - q_reference) / <q_reference>, with the standard error
+of that mean (the seeds' spread). Its cost is the wall time per unit strain (summary.json wall_seconds / strain).
+
+Writes DIR/pareto.csv (one row per regime and variant: cost, the errors of sigma_xy and P with their errors, the
+energy residual), DIR/pareto.md (a table per regime, the front, the largest dt factor within 1% in sigma_xy) and
+DIR/pareto.png (cost against |error of sigma_xy| per regime, the front joined, dt_auto marked).
+"""
+import argparse
+import csv
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PREP, RUN, DISCARD = 1.0, 2.0, 0.5
+REGIMES = {
+    "viscous": {"packing.phi": 0.50, "fluid.eta_hat": 2.15e-3, "shear.gammadot_hat": 1e-3},
+    "inertial": {"packing.phi": 0.50, "fluid.eta_hat": 1e-6, "shear.gammadot_hat": 2e-3},
+    "quasistatic": {"packing.phi": 0.62, "fluid.eta_hat": 2e-5, "shear.gammadot_hat": 1e-3},
+    "intermediate": {"packing.phi": 0.50, "fluid.eta_hat": 5e-5, "shear.gammadot_hat": 0.2},
+    "soft-viscous": {"packing.phi": 0.50, "fluid.eta_hat": 2.15e-3, "shear.gammadot_hat": 0.2},
+}
+DT_FACTORS = (0.5, 1.0, 2.0, 4.0)
+
+
+def variants(kinds):
+    out = [("reference", {"dt_factor": 0.25})]
+    if "dt" in kinds:
+        out += [(f"dt x {f:g}", {"dt_factor": f}) for f in DT_FACTORS]
+    if "skin" in kinds:
+        out += [(f"skin {s:g}", {"run.skin": s}) for s in (0.05, 0.3)]
+    if "cadence" in kinds:
+        out += [(f"cadence {k}", {"run.sample_every": k}) for k in (10, 200)]
+    if "cutoff" in kinds:
+        out += [("cutoff 0.1", {"fluid.h_outer": 0.1})]
+    return out
+
+
+def rheodem_run(exe, sets, out, extra=()):
+    cmd = [exe, "run", os.path.join(ROOT, "bench", "bench-base.toml"), "--out", out, "--set", "run.progress_seconds=0",
+           "--set", "output.trajectory_every=0", *extra]
+    for key, value in sets.items():
+        cmd += ["--set", f"{key}={value!r}" if not isinstance(value, str) else f"{key}={value}"]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    summary_path = os.path.join(out, "summary.json")
+    summary = json.load(open(summary_path)) if os.path.isfile(summary_path) else None
+    return r.returncode, summary, r.stderr
+
+
+def prepare(exe, work, regime, seed, count):
+    out = os.path.join(work, f"{regime}-seed{seed}-prep")
+    sets = dict(REGIMES[regime], **{"particles.count": count, "particles.seed": seed, "run.strain": PREP,
+                                    "run.discard_strain": PREP / 2})
+    code, summary, err = rheodem_run(exe, sets, out)
+    if code != 0:
+        sys.exit(f"pareto.py: the preparation of {regime}, seed {seed} failed (exit {code}): {err.strip()[-400:]}")
+    return out, summary
+
+
+def continue_from(prep_dir, prep_summary):
+    text = open(os.path.join(prep_dir, "final_state.csv")).read()
+    lx = float(text[text.index("lx=") + 3:].split()[0].rstrip(","))
+    strain = float(text[text.index("strain=") + 7:].split()[0].rstrip(","))
+    return {"initial.file": f'"{os.path.join(prep_dir, "final_state.csv")}"', "box.lengths": f"[{lx!r},{lx!r},{lx!r}]",
+            "box.strain": strain}, prep_summary["dt"]
+
+
+def run_variant(exe, work, regime, seed, name, change, start, dt_auto, count):
+    sets = dict(REGIMES[regime], **start, **{"particles.count": count, "run.strain": RUN, "run.discard_strain": DISCARD})
+    change = dict(change)
+    if "dt_factor" in change:
+        sets["run.dt"] = change.pop("dt_factor") * dt_auto
+    sets.update(change)
+    out = os.path.join(work, f"{regime}-seed{seed}-{name.replace(' ', '_')}")
+    code, summary, err = rheodem_run(exe, sets, out)
+    row = {"regime": regime, "seed": seed, "variant": name, "exit": code}
+    if code == 0 and summary and "sigma_xy" in summary:
+        row.update(sigma_xy=summary["sigma_xy"]["mean"], pressure=summary["pressure"]["mean"],
+                   wall_per_strain=summary["wall_seconds"] / RUN, dt=summary["dt"],
+                   residual=summary.get("energy_balance", {}).get("residual", math.nan))
+    else:
+        row["message"] = err.strip().splitlines()[-1][:200] if err.strip() else f"exit {code}"
+    return row
+
+
+def aggregate(rows, regime, names):
+    by = {(r["seed"], r["variant"]): r for r in rows if r["regime"] == regime}
+    seeds = sorted({r["seed"] for r in rows if r["regime"] == regime})
+    refs = [by[(s, "reference")] for s in seeds if "sigma_xy" in by.get((s, "reference"), {})]
+    ref_mean = {q: statistics.fmean(r[q] for r in refs) for q in ("sigma_xy", "pressure")} if refs else {}
+    table = []
+    for name in names:
+        runs = [(by.get((s, name)), by.get((s, "reference"))) for s in seeds]
+        done = [(v, r) for v, r in runs if v and r and "sigma_xy" in v and "sigma_xy" in r]
+        entry = {"regime": regime, "variant": name, "seeds": len(done), "failed": len(runs) - len(done)}
+        if done:
+            entry["wall_per_strain"] = statistics.fmean(v["wall_per_strain"] for v, _ in done)
+            entry["dt"] = done[0][0]["dt"]
+            entry["residual"] = max((abs(v["residual"]) for v, _ in done), default=math.nan)
+            for q in ("sigma_xy", "pressure"):
+                d = [(v[q] - r[q]) / ref_mean[q] for v, r in done]
+                entry[f"error_{q}"] = statistics.fmean(d)
+                entry[f"error_{q}_stderr"] = statistics.stdev(d) / math.sqrt(len(d)) if len(d) > 1 else math.nan
+        table.append(entry)
+    return table
+
+
+def front(entries):
+    """Entries not beaten in both cost and |error of sigma_xy| by another (the reference excluded)."""
+    pts = [e for e in entries if e["variant"] != "reference" and "error_sigma_xy" in e]
+    return [e for e in pts if not any(o is not e and o["wall_per_strain"] <= e["wall_per_strain"] and
+                                      abs(o["error_sigma_xy"]) <= abs(e["error_sigma_xy"]) and
+                                      (o["wall_per_strain"], abs(o["error_sigma_xy"])) !=
+                                      (e["wall_per_strain"], abs(e["error_sigma_xy"])) for o in pts)]
+
+
+def within_one_percent(entry):
+    """|error| + its standard error within 1%: the difference is resolved below 1%."""
+    err = entry.get("error_sigma_xy_stderr", math.nan)
+    return "error_sigma_xy" in entry and math.isfinite(err) and abs(entry["error_sigma_xy"]) + err <= 0.01
+
+
+def report(tables, seeds, count):
+    lines = [f"N = {count}, {seeds} seed(s) per regime; from a state sheared to a strain of {PREP:g}, a strain of "
+             f"{RUN:g} per variant with {DISCARD:g} discarded; errors relative to dt_auto/4, paired by seed.", ""]
+    for regime, entries in tables.items():
+        on_front = {e["variant"] for e in front(entries)}
+        lines += [f"### {regime}", "", "| variant | dt | wall s / strain | error σ_xy | error P | max |residual| | "
+                  "seeds (failed) | front |", "|---|---|---|---|---|---|---|---|"]
+        for e in entries:
+            if "error_sigma_xy" not in e:
+                lines.append(f"| {e['variant']} | | | | | | {e['seeds']} ({e['failed']}) | |")
+                continue
+            lines.append(f"| {e['variant']} | {e['dt']:.4g} | {e['wall_per_strain']:.3g} | "
+                         f"{100 * e['error_sigma_xy']:+.2f}% ± {100 * e['error_sigma_xy_stderr']:.2f} | "
+                         f"{100 * e['error_pressure']:+.2f}% ± {100 * e['error_pressure_stderr']:.2f} | "
+                         f"{e['residual']:.2g} | {e['seeds']} ({e['failed']}) | "
+                         f"{'yes' if e['variant'] in on_front else ''} |")
+        ok = [f for f in DT_FACTORS if any(e["variant"] == f"dt x {f:g}" and within_one_percent(e) for e in entries)]
+        margin = max(ok) if ok else None
+        lines += ["", f"Largest dt factor resolved within 1% in σ_xy: {margin:g} (the automatic step's margin)"
+                  if margin else "No dt factor is resolved within 1% in σ_xy (more seeds, or the step is too large).",
+                  ""]
+    return lines
+
+
+def figure(tables, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(tables), figsize=(4.2 * len(tables), 4.0), squeeze=False)
+    for ax, (regime, entries) in zip(axes[0], tables.items()):
+        pts = [e for e in entries if e["variant"] != "reference" and "error_sigma_xy" in e]
+        for e in pts:
+            auto = e["variant"] == "dt x 1"
+            ax.errorbar(e["wall_per_strain"], max(abs(e["error_sigma_xy"]), 1e-5), yerr=e["error_sigma_xy_stderr"],
+                        fmt="*" if auto else "o", ms=11 if auto else 5, color="C3" if auto else "C0", capsize=2)
+            ax.annotate(e["variant"], (e["wall_per_strain"], max(abs(e["error_sigma_xy"]), 1e-5)), fontsize=6,
+                        xytext=(3, 3), textcoords="offset points")
+        f = sorted(front(entries), key=lambda e: e["wall_per_strain"])
+        ax.plot([e["wall_per_strain"] for e in f], [max(abs(e["error_sigma_xy"]), 1e-5) for e in f], "k--", lw=0.8)
+        ax.axhline(0.01, color="grey", lw=0.6, ls=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time per unit strain (s)")
+        ax.set_ylabel("|error of σ_xy| against dt_auto/4")
+        ax.set_title(regime, fontsize=10)
+    fig.suptitle("Run time against error per regime (star: the automatic step; dashed: the front)", fontsize=11)
+    fig.tight_layout()
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110)
+    os.replace(tmp, path)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
+    ap.add_argument("--out", default=os.path.join(ROOT, "docs", "accuracy"))
+    ap.add_argument("--regimes", default=",".join(REGIMES))
+    ap.add_argument("--variants", default="dt,skin,cadence,cutoff")
+    ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--count", type=int, default=1000)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    regimes = args.regimes.split(",")
+    if any(r not in REGIMES for r in regimes):
+        sys.exit(f"pareto.py: unknown regime in {regimes}; known: {list(REGIMES)}")
+    names = variants(args.variants.split(","))
+    os.makedirs(args.out, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="rheodem-pareto-") as work, ThreadPoolExecutor(args.workers) as pool:
+        preps = {(g, s): pool.submit(prepare, args.rheodem, work, g, s, args.count)
+                 for g in regimes for s in range(1, args.seeds + 1)}
+        starts = {k: continue_from(*f.result()) for k, f in preps.items()}
+        jobs = [pool.submit(run_variant, args.rheodem, work, g, s, name, change, *starts[(g, s)], args.count)
+                for (g, s) in starts for name, change in names]
+        rows = [j.result() for j in jobs]
+    tables = {g: aggregate(rows, g, [n for n, _ in names]) for g in regimes}
+    flat = [e for entries in tables.values() for e in entries]
+    columns = sorted({k for e in flat for k in e}, key=lambda k: (k not in ("regime", "variant"), k))
+    with open(os.path.join(args.out, "pareto.csv.tmp"), "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=columns, restval="")
+        writer.writeheader()
+        writer.writerows(flat)
+    os.replace(os.path.join(args.out, "pareto.csv.tmp"), os.path.join(args.out, "pareto.csv"))
+    lines = report(tables, args.seeds, args.count)
+    with open(os.path.join(args.out, "pareto.md.tmp"), "w") as f:
+        f.write("\n".join(lines) + "\n")
+    os.replace(os.path.join(args.out, "pareto.md.tmp"), os.path.join(args.out, "pareto.md"))
+    figure(tables, os.path.join(args.out, "pareto.png"))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
