@@ -65,6 +65,7 @@ add_library(rheodem_analysis STATIC
   src/analysis/BlockAverage.cpp
   src/analysis/Rheology.cpp
   src/analysis/Microstructure.cpp
+  src/analysis/MicrostructureStatistics.cpp
   src/analysis/ConstitutiveModel.cpp
   src/analysis/Regime.cpp
   src/analysis/Ensemble.cpp)
@@ -80,6 +81,8 @@ add_library(rheodem_io STATIC
   src/io/RunOutput.cpp
   src/io/Hdf5.cpp
   src/io/RunFile.cpp
+  src/io/RunFileReader.cpp
+  src/io/AnalysisOutput.cpp
   src/io/Checkpoint.cpp
   src/io/Xdmf.cpp
   src/io/JsonReader.cpp

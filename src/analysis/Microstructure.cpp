@@ -80,6 +80,8 @@ void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diam
       }
     }
     const double r_y = n.y * (frame.gap[p] + 0.5 * (di + dj));
+    // Less the streaming part u(y_i) − u(y_j) = γ̇ r_y e_x: the difference of core::Box::streaming_velocity at the
+    // two centres (§M7), formed from r_y alone, exactly (a pair record holds no absolute positions).
     Vec3 dv = frame.relative_velocity[p];
     dv.x -= gammadot * r_y;
     if (dv.x == 0.0 && dv.y == 0.0) continue;

@@ -102,6 +102,92 @@ bool is_campaign_command(int argc, char** argv) {
   return command == "sweep" || command == "collect";
 }
 
+/// The options of every subcommand, filled by CLI11.
+struct CommandLine {
+  rheodem::app::RunOptions run;
+  rheodem::app::ExportOptions exported;
+  rheodem::app::AnalyzeOptions analyze;
+  double from_strain = 0.0;
+  CLI::Option* from_option = nullptr;  ///< analyze --from-strain (given or not)
+  rheodem::app::ModelOptions model;
+  rheodem::app::SweepOptions sweep;
+  std::size_t sweep_task = 0;
+  CLI::App* sweep_cmd = nullptr;
+  rheodem::app::CollectOptions collect;
+};
+
+void add_run_command(CLI::App& cli, rheodem::app::RunOptions& run) {
+  auto* run_cmd = cli.add_subcommand("run", "run a scene and write summary.json, stress.csv, final_state.csv");
+  run_cmd->add_option("scene", run.scene, "scene file (TOML)");
+  run_cmd->add_option("--restart", run.restart,
+                      "continue the run saved in this checkpoint (DIR/checkpoint.h5) on any number of ranks");
+  run_cmd->add_option("--set", run.overrides, "override a scene key: section.key=value (repeatable)");
+  run_cmd->add_option("--out", run.out_dir, "output directory (default runs/<scene name>)");
+  run_cmd->add_flag("--overwrite", run.overwrite,
+                    "replace the results of an earlier run in the output directory (without it such a directory is "
+                    "refused; a run continued with --restart in its own directory needs no flag)");
+}
+
+void add_export_command(CLI::App& cli, rheodem::app::ExportOptions& exported) {
+  auto* export_cmd = cli.add_subcommand("export", "convert the trajectory of a run file (run.h5) for other programs");
+  export_cmd->add_option("run_file", exported.run_file, "run file written by rheodem run (DIR/run.h5)")->required();
+  export_cmd->add_option("--lammps-dump", exported.lammps_dump, "write a LAMMPS text dump (OVITO, LAMMPS read_dump)")
+      ->required();
+  export_cmd->add_option("--frames", exported.frames,
+                         "frames to export: k, a:b or a:b:c (Python slice of the frame indices; default: all)");
+}
+
+void add_analyze_command(CLI::App& cli, CommandLine& c) {
+  rheodem::app::AnalyzeOptions& analyze = c.analyze;
+  auto* analyze_cmd = cli.add_subcommand(
+      "analyze", "microstructure of a run's steady state: fabric, radial distributions, velocity correlation, regime");
+  analyze_cmd->add_option("run_file", analyze.input, "run file written by rheodem run (DIR/run.h5)")->required();
+  c.from_option = analyze_cmd->add_option("--from-strain", c.from_strain,
+                                          "first strain of the steady state (default: the run's run.discard_strain)");
+  analyze_cmd->add_option("--out", analyze.out_dir, "output directory (default: the directory of the run file)");
+  analyze_cmd->add_option("--angular-bins", analyze.angular_bins, "bins of the radial distributions (72)");
+  analyze_cmd->add_option("--cell", analyze.cell, "cell of the velocity-correlation grid, in d (0.5)");
+  analyze_cmd->add_option("--bin", analyze.bin, "bin width of c(r), in d (0.5)");
+  analyze_cmd->add_flag("!--no-plots", analyze.plots, "do not run scripts/plot_analysis.py");
+}
+
+void add_commands(CLI::App& cli, CommandLine& c) {
+  add_run_command(cli, c.run);
+  cli.add_subcommand("keys", "list every scene key with its default and meaning");
+  add_export_command(cli, c.exported);
+  add_analyze_command(cli, c);
+  rheodem::app::add_model_subcommand(cli, c.model);
+  c.sweep_cmd = add_sweep_command(cli, c.sweep, c.sweep_task);
+  auto* collect_cmd =
+      cli.add_subcommand("collect", "the ensemble flow curve of a campaign: flow_curve.csv/.json, runs.csv");
+  collect_cmd->add_option("dir", c.collect.dir, "campaign directory (written by rheodem sweep)")->required();
+  collect_cmd->add_flag("--steady-only", c.collect.steady_only, "leave out runs that did not reach a steady state");
+}
+
+/// Parses the command line and runs the subcommand it names; returns its exit code.
+int run_subcommand(CLI::App& cli, CommandLine& c, int argc, char** argv,
+                   std::optional<rheodem::comm::MpiContext>& mpi_context, int rank) {
+  if (const std::string problem = subcommand_problem(cli, argc, argv); !problem.empty())
+    throw rheodem::io::SceneError(problem);
+  cli.parse(argc, argv);
+  if (cli.got_subcommand("sweep")) {
+    if (c.sweep_cmd->get_option("--run-task")->count() > 0) c.sweep.run_task = c.sweep_task;
+    return rheodem::app::sweep_command(c.sweep);
+  }
+  if (cli.got_subcommand("collect")) return rheodem::app::collect_command(c.collect);
+  if (cli.got_subcommand("keys")) {
+    if (rank == 0) std::cout << rheodem::io::describe_keys();
+    return 0;
+  }
+  if (cli.got_subcommand("analyze")) {
+    if (c.from_option->count() > 0) c.analyze.from_strain = c.from_strain;
+    return rheodem::app::analyze_command(c.analyze, *mpi_context);
+  }
+  if (cli.got_subcommand("model")) return rheodem::app::model_command(c.model, rank == 0);
+  if (cli.got_subcommand("export")) return rheodem::app::export_command(c.exported, *mpi_context);
+  return rheodem::app::run_command(c.run, *mpi_context);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -112,69 +198,12 @@ int main(int argc, char** argv) {
   CLI::App cli{"rheodem: discrete element rheology of dense non-Brownian suspensions"};
   cli.require_subcommand(1);
   cli.set_version_flag("--version", rheodem::app::version_line(), "print the version and git commit, then exit");
-  rheodem::app::RunOptions run;
-  auto* run_cmd = cli.add_subcommand("run", "run a scene and write summary.json, stress.csv, final_state.csv");
-  run_cmd->add_option("scene", run.scene, "scene file (TOML)");
-  run_cmd->add_option("--restart", run.restart,
-                      "continue the run saved in this checkpoint (DIR/checkpoint.h5) on any number of ranks");
-  run_cmd->add_option("--set", run.overrides, "override a scene key: section.key=value (repeatable)");
-  run_cmd->add_option("--out", run.out_dir, "output directory (default runs/<scene name>)");
-  run_cmd->add_flag("--overwrite", run.overwrite,
-                    "replace the results of an earlier run in the output directory (without it such a directory is "
-                    "refused; a run continued with --restart in its own directory needs no flag)");
-  cli.add_subcommand("keys", "list every scene key with its default and meaning");
-  rheodem::app::ExportOptions exported;
-  auto* export_cmd = cli.add_subcommand("export", "convert the trajectory of a run file (run.h5) for other programs");
-  export_cmd->add_option("run_file", exported.run_file, "run file written by rheodem run (DIR/run.h5)")->required();
-  export_cmd->add_option("--lammps-dump", exported.lammps_dump, "write a LAMMPS text dump (OVITO, LAMMPS read_dump)")
-      ->required();
-  export_cmd->add_option("--frames", exported.frames,
-                         "frames to export: k, a:b or a:b:c (Python slice of the frame indices; default: all)");
-  rheodem::app::AnalyzeOptions analyze;
-  double from_strain = 0.0;
-  auto* analyze_cmd = cli.add_subcommand(
-      "analyze", "microstructure of a run's steady state: fabric, radial distributions, velocity correlation, regime");
-  analyze_cmd->add_option("run_file", analyze.input, "run file written by rheodem run (DIR/run.h5)")->required();
-  auto* from_option = analyze_cmd->add_option(
-      "--from-strain", from_strain, "first strain of the steady state (default: the run's run.discard_strain)");
-  analyze_cmd->add_option("--out", analyze.out_dir, "output directory (default: the directory of the run file)");
-  analyze_cmd->add_option("--angular-bins", analyze.angular_bins, "bins of the radial distributions (72)");
-  analyze_cmd->add_option("--cell", analyze.cell, "cell of the velocity-correlation grid, in d (0.5)");
-  analyze_cmd->add_option("--bin", analyze.bin, "bin width of c(r), in d (0.5)");
-  analyze_cmd->add_flag("!--no-plots", analyze.plots, "do not run scripts/plot_analysis.py");
-  rheodem::app::ModelOptions model;
-  rheodem::app::add_model_subcommand(cli, model);
-  rheodem::app::SweepOptions sweep;
-  std::size_t sweep_task = 0;
-  auto* sweep_cmd = add_sweep_command(cli, sweep, sweep_task);
-  rheodem::app::CollectOptions collect;
-  auto* collect_cmd =
-      cli.add_subcommand("collect", "the ensemble flow curve of a campaign: flow_curve.csv/.json, runs.csv");
-  collect_cmd->add_option("dir", collect.dir, "campaign directory (written by rheodem sweep)")->required();
-  collect_cmd->add_flag("--steady-only", collect.steady_only, "leave out runs that did not reach a steady state");
+  CommandLine commands;
+  add_commands(cli, commands);
 
   int code = 0;
   try {
-    if (const std::string problem = subcommand_problem(cli, argc, argv); !problem.empty())
-      throw rheodem::io::SceneError(problem);
-    cli.parse(argc, argv);
-    if (cli.got_subcommand("sweep")) {
-      if (sweep_cmd->get_option("--run-task")->count() > 0) sweep.run_task = sweep_task;
-      code = rheodem::app::sweep_command(sweep);
-    } else if (cli.got_subcommand("collect")) {
-      code = rheodem::app::collect_command(collect);
-    } else if (cli.got_subcommand("keys")) {
-      if (rank == 0) std::cout << rheodem::io::describe_keys();
-    } else if (cli.got_subcommand("analyze")) {
-      if (from_option->count() > 0) analyze.from_strain = from_strain;
-      code = rheodem::app::analyze_command(analyze, *mpi_context);
-    } else if (cli.got_subcommand("model")) {
-      code = rheodem::app::model_command(model, rank == 0);
-    } else if (cli.got_subcommand("export")) {
-      code = rheodem::app::export_command(exported, *mpi_context);
-    } else {
-      code = rheodem::app::run_command(run, *mpi_context);
-    }
+    code = run_subcommand(cli, commands, argc, argv, mpi_context, rank);
   } catch (const CLI::ParseError& e) {
     code = rank == 0 ? cli.exit(e) : e.get_exit_code();
   } catch (const rheodem::io::SceneError& e) {

@@ -90,6 +90,392 @@ CheckpointMeta read_meta(hid_t file) {
   return meta;
 }
 
+// ---- writing ----
+
+/// A rank's block of rows in a dataset of all ranks' rows: rank r's block after those of ranks < r.
+struct RankBlock {
+  std::vector<std::int64_t> counts;  ///< rows of every rank
+  hsize_t offset = 0, total = 0;
+};
+RankBlock rank_block(MPI_Comm comm, std::int64_t mine) {
+  int rank = 0, size = 1;
+  MPI_Comm_rank(comm, &rank);
+  MPI_Comm_size(comm, &size);
+  RankBlock block;
+  block.counts.assign(static_cast<std::size_t>(size), 0);
+  MPI_Allgather(&mine, 1, MPI_INT64_T, block.counts.data(), 1, MPI_INT64_T, comm);
+  std::int64_t offset = 0;
+  for (int r = 0; r < rank; ++r) offset += block.counts[static_cast<std::size_t>(r)];
+  std::int64_t total = 0;
+  for (const auto k : block.counts) total += k;
+  block.offset = static_cast<hsize_t>(offset), block.total = static_cast<hsize_t>(total);
+  return block;
+}
+
+void write_rank_counts(hid_t group, const std::vector<std::int64_t>& counts, bool root) {
+  h5::write_rows(group, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
+                 H5T_NATIVE_INT64, true);
+}
+
+void write_header(hid_t file, const core::SimulationCheckpoint& local, const CheckpointMeta& meta, int size,
+                  bool root) {
+  h5::write_attribute(file, "format", std::string(kCheckpointFormat));
+  h5::write_attribute(file, "format_version", kCheckpointVersion);
+  h5::write_attribute(file, "rheodem_version", std::string(RHEODEM_VERSION));
+  h5::write_attribute(file, "scene_file", meta.scene_file);
+  h5::write_attribute(file, "dt", meta.dt);
+  h5::write_attribute(file, "step", local.step);
+  h5::write_attribute(file, "rebuilds", local.rebuilds);
+  h5::write_attribute(file, "ranks", static_cast<std::int64_t>(size));
+  h5::write_attribute(file, "decomposition", meta.decomposition);
+  h5::write_attribute(file, "run_id", meta.run_id);
+  h5::write_attribute(file, "random_numbers",
+                      std::string("none drawn after the initial packing (particles.seed): nothing to restore"));
+  h5::write_string_dataset(file, "scene", meta.scene_text, root);
+  h5::write_string_dataset(file, "scene_resolved", meta.scene_resolved, root);
+}
+
+void write_box(hid_t file, const core::SimulationCheckpoint& local, bool root) {
+  const h5::Handle box = h5::create_group(file, "box");
+  const std::vector<double> now = box_record(local.box), rebuild = box_record(local.rebuild_box);
+  h5::write_rows(box, "now", H5T_IEEE_F64LE, {now.size()}, 0, root ? now.size() : 0, now.data(), H5T_NATIVE_DOUBLE,
+                 true);
+  h5::write_rows(box, "rebuild", H5T_IEEE_F64LE, {rebuild.size()}, 0, root ? rebuild.size() : 0, rebuild.data(),
+                 H5T_NATIVE_DOUBLE, true);
+}
+
+void write_particles(MPI_Comm comm, hid_t file, const core::SimulationCheckpoint& local, bool root) {
+  const hsize_t n = local.id.size();
+  const RankBlock block = rank_block(comm, static_cast<std::int64_t>(n));
+  const hsize_t offset = block.offset, total = block.total;
+  h5::write_attribute(file, "particles", static_cast<std::int64_t>(total));
+  const h5::Handle particles = h5::create_group(file, "particles");
+  write_rank_counts(particles, block.counts, root);
+  h5::write_rows(particles, "id", H5T_STD_I64LE, {total}, offset, n, local.id.data(), H5T_NATIVE_INT64, true);
+  h5::write_rows(particles, "diameter", H5T_IEEE_F64LE, {total}, offset, n, local.diameter.data(), H5T_NATIVE_DOUBLE,
+                 true);
+  const std::pair<const char*, const std::vector<core::Vec3>*> vectors[] = {
+      {"position", &local.x},  {"position_at_rebuild", &local.x_rebuild},
+      {"velocity", &local.v},  {"angular_velocity", &local.omega},
+      {"force", &local.force}, {"torque", &local.torque}};
+  for (const auto& [name, field] : vectors) {
+    const std::vector<double> flat = flatten(*field);
+    h5::write_rows(particles, name, H5T_IEEE_F64LE, {total, 3}, offset, n, flat.data(), H5T_NATIVE_DOUBLE, true);
+  }
+  std::vector<std::int32_t> image(3 * n);
+  for (std::size_t i = 0; i < n; ++i)
+    image[3 * i] = local.image[i].x, image[3 * i + 1] = local.image[i].y, image[3 * i + 2] = local.image[i].z;
+  h5::write_rows(particles, "image", H5T_STD_I32LE, {total, 3}, offset, n, image.data(), H5T_NATIVE_INT32, true);
+}
+
+void write_contact_history(MPI_Comm comm, hid_t file, const core::SimulationCheckpoint& local, bool root) {
+  const hsize_t m = local.history.size();
+  const RankBlock block = rank_block(comm, static_cast<std::int64_t>(m));
+  const h5::Handle history = h5::create_group(file, "contact_history");
+  write_rank_counts(history, block.counts, root);
+  std::vector<std::int64_t> pairs(2 * m);
+  std::vector<double> values(3 * m);
+  for (std::size_t k = 0; k < m; ++k) {
+    const auto& [key, u] = local.history[k];
+    pairs[2 * k] = key.first;
+    pairs[2 * k + 1] = key.second;
+    values[3 * k] = u.x, values[3 * k + 1] = u.y, values[3 * k + 2] = u.z;
+  }
+  h5::write_rows(history, "pair", H5T_STD_I64LE, {block.total, 2}, block.offset, m, pairs.data(), H5T_NATIVE_INT64,
+                 true);
+  h5::write_rows(history, "tangential_displacement", H5T_IEEE_F64LE, {block.total, 3}, block.offset, m, values.data(),
+                 H5T_NATIVE_DOUBLE, true);
+}
+
+/// Per rank: the last force evaluation's largest overlap and its pair (checked at the next step).
+void write_max_overlap(hid_t file, const core::SimulationCheckpoint& local, int rank, int size) {
+  const double overlap[3] = {local.max_overlap, static_cast<double>(local.worst_i_id),
+                             static_cast<double>(local.worst_j_id)};
+  h5::write_rows(file, "max_overlap", H5T_IEEE_F64LE, {static_cast<hsize_t>(size), 3}, static_cast<hsize_t>(rank), 1,
+                 overlap, H5T_NATIVE_DOUBLE, true);
+}
+
+void write_stress_samples(hid_t file, const std::vector<core::StressSample>& samples, bool root) {
+  const hsize_t s = samples.size();
+  std::vector<std::int64_t> sample_step(s);
+  std::vector<double> sample_values(kSampleWidth * s);
+  for (std::size_t k = 0; k < s; ++k) {
+    const core::StressSample& x = samples[k];
+    sample_step[k] = x.step;
+    double* out = &sample_values[kSampleWidth * k];
+    out[0] = x.time, out[1] = x.strain;
+    std::copy(x.contact.t.begin(), x.contact.t.end(), out + 2);
+    std::copy(x.fluid.t.begin(), x.fluid.t.end(), out + 11);
+    std::copy(x.kinetic.t.begin(), x.kinetic.t.end(), out + 20);
+    out[29] = static_cast<double>(x.contacts);
+    out[30] = static_cast<double>(x.lubricated);
+  }
+  const h5::Handle group = h5::create_group(file, "stress_samples");
+  h5::write_rows(group, "step", H5T_STD_I64LE, {s}, 0, root ? s : 0, sample_step.data(), H5T_NATIVE_INT64, true);
+  h5::write_rows(group, "value", H5T_IEEE_F64LE, {s, kSampleWidth}, 0, root ? s : 0, sample_values.data(),
+                 H5T_NATIVE_DOUBLE, true);
+}
+
+void write_decomposition(hid_t file, const comm::DecompositionState& decomposition, bool root) {
+  const h5::Handle dec = h5::create_group(file, "decomposition");
+  h5::write_attribute(dec, "cells", std::span<const int>(decomposition.cells));
+  h5::write_attribute(dec, "rebuilds_since_check", static_cast<std::int64_t>(decomposition.rebuilds_since_check));
+  h5::write_attribute(dec, "repartitions", static_cast<std::int64_t>(decomposition.repartitions));
+  const hsize_t cells = decomposition.rank_of_cell.size();
+  h5::write_rows(dec, "rank_of_cell", H5T_STD_I32LE, {cells}, 0, root ? cells : 0, decomposition.rank_of_cell.data(),
+                 H5T_NATIVE_INT, true);
+}
+
+/// Replaces `path` by the complete `tmp`, on disk first, so that not even a crash of the node loses both.
+void replace_checkpoint(MPI_Comm comm, const std::string& tmp, const std::string& path, bool root) {
+  MPI_Barrier(comm);
+  if (root) {
+    const int fd = ::open(tmp.c_str(), O_RDONLY);
+    if (fd >= 0) {
+      ::fsync(fd);
+      ::close(fd);
+    }
+    std::filesystem::rename(tmp, path);
+  }
+  MPI_Barrier(comm);
+}
+
+// ---- reading ----
+
+void require_shape(hid_t group, const std::string& name, const std::vector<hsize_t>& want) {
+  if (h5::shape(group, name) != want) throw h5::Error(name + " does not have the shape this version writes");
+}
+
+/// The per-rank tables and the box records have the shapes of a file written on meta.ranks ranks.
+void require_layout(hid_t file, const CheckpointMeta& meta) {
+  const auto ranks_written = static_cast<hsize_t>(meta.ranks);
+  require_shape(file, "max_overlap", {ranks_written, 3});
+  require_shape(file, "particles/rank_counts", {ranks_written});
+  require_shape(file, "contact_history/rank_counts", {ranks_written});
+  require_shape(file, "box/now", {7});
+  require_shape(file, "box/rebuild", {7});
+}
+
+bool is_valid_box(const core::BoxState& b) {
+  return b.lengths.x > 0 && b.lengths.y > 0 && b.lengths.z > 0 && std::isfinite(b.lengths.x) &&
+         std::isfinite(b.lengths.y) && std::isfinite(b.lengths.z) &&
+         std::abs(b.tilt) <= 0.5 * b.lengths.x * (1.0 + 1e-9) + b.lengths.y && std::isfinite(b.shear_rate) &&
+         std::isfinite(b.total_strain) && b.flip_count >= 0;
+}
+
+void read_boxes(hid_t file, core::SimulationCheckpoint& c) {
+  const h5::Handle box = h5::open_group(file, "box");
+  std::vector<double> record(7);
+  h5::read_rows(box, "now", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
+  c.box = box_from_record(record);
+  h5::read_rows(box, "rebuild", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
+  c.rebuild_box = box_from_record(record);
+  for (const core::BoxState* b : {&c.box, &c.rebuild_box})
+    if (!is_valid_box(*b)) throw h5::Error("the box it holds is not a valid sheared box");
+}
+
+/// The first row of `rank`'s block: the rows of the ranks before it.
+hsize_t block_begin(const std::vector<std::int64_t>& counts, int rank) {
+  hsize_t begin = 0;
+  for (int r = 0; r < rank; ++r) begin += static_cast<hsize_t>(counts[static_cast<std::size_t>(r)]);
+  return begin;
+}
+
+constexpr int kParticleVectors = 6;
+constexpr const char* kParticleVectorNames[kParticleVectors] = {
+    "position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque"};
+
+/// particles/rank_counts, checked against the particle count, and the shapes of the particle datasets.
+std::vector<std::int64_t> read_particle_counts(hid_t particles, const CheckpointMeta& meta) {
+  const auto n_total = static_cast<hsize_t>(meta.particles);
+  std::vector<std::int64_t> counts(static_cast<std::size_t>(meta.ranks));
+  h5::read_rows(particles, "rank_counts", 0, counts.size(), counts.data(), H5T_NATIVE_INT64);
+  std::int64_t sum = 0;
+  for (const auto k : counts) {
+    if (k < 0 || k > meta.particles) throw h5::Error("particles/rank_counts holds " + std::to_string(k));
+    sum += k;
+  }
+  if (sum != meta.particles)
+    throw h5::Error("the rank blocks hold " + std::to_string(sum) + " particles, not " +
+                    std::to_string(meta.particles));
+  for (const char* name : {"id", "diameter"}) require_shape(particles, name, {n_total});
+  for (const char* name :
+       {"position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque", "image"})
+    require_shape(particles, name, {n_total, 3});
+  return counts;
+}
+
+/// Rows [begin, begin + rows) of the particle datasets.
+struct ParticleRows {
+  std::vector<std::int64_t> id;
+  std::vector<double> diameter;
+  std::vector<std::int32_t> image;
+  std::vector<double> fields[kParticleVectors];  ///< kParticleVectorNames, 3 numbers a particle
+  core::Vec3 vector(int f, std::size_t i) const {
+    return {fields[f][3 * i], fields[f][3 * i + 1], fields[f][3 * i + 2]};
+  }
+};
+ParticleRows read_particle_rows(hid_t particles, hsize_t begin, hsize_t rows) {
+  ParticleRows p;
+  p.id.resize(rows), p.diameter.resize(rows), p.image.resize(3 * rows);
+  h5::read_rows(particles, "id", begin, rows, p.id.data(), H5T_NATIVE_INT64);
+  h5::read_rows(particles, "diameter", begin, rows, p.diameter.data(), H5T_NATIVE_DOUBLE);
+  h5::read_rows(particles, "image", begin, rows, p.image.data(), H5T_NATIVE_INT32);
+  for (int f = 0; f < kParticleVectors; ++f) {
+    p.fields[f].resize(3 * rows);
+    h5::read_rows(particles, kParticleVectorNames[f], begin, rows, p.fields[f].data(), H5T_NATIVE_DOUBLE);
+  }
+  return p;
+}
+
+/// Checks every row and keeps those of this rank (all of its block on the same layout, else those `owns` takes)
+/// in `c`; returns the ids kept.
+std::unordered_set<std::int64_t> keep_particles(const ParticleRows& p, bool same_layout,
+                                                const std::function<bool(const core::Vec3&, const core::Box&)>& owns,
+                                                core::SimulationCheckpoint& c) {
+  const core::Box rebuild_box = core::Box::from_state(c.rebuild_box);
+  std::unordered_set<std::int64_t> mine;
+  for (std::size_t i = 0; i < p.id.size(); ++i) {
+    if (!(p.diameter[i] > 0.0) || !std::isfinite(p.diameter[i]))
+      throw h5::Error("particle " + std::to_string(p.id[i]) + " has diameter " + std::to_string(p.diameter[i]));
+    for (int f = 0; f < kParticleVectors; ++f)
+      for (int a = 0; a < 3; ++a)
+        if (!std::isfinite(p.fields[f][3 * i + static_cast<std::size_t>(a)]))
+          throw h5::Error("particle " + std::to_string(p.id[i]) + " has a non-finite " + kParticleVectorNames[f]);
+    if (!same_layout && !owns(p.vector(1, i), rebuild_box)) continue;
+    if (!mine.insert(p.id[i]).second) throw h5::Error("particle id " + std::to_string(p.id[i]) + " appears twice");
+    c.id.push_back(p.id[i]);
+    c.diameter.push_back(p.diameter[i]);
+    c.x.push_back(p.vector(0, i));
+    c.x_rebuild.push_back(p.vector(1, i));
+    c.v.push_back(p.vector(2, i));
+    c.omega.push_back(p.vector(3, i));
+    c.force.push_back(p.vector(4, i));
+    c.torque.push_back(p.vector(5, i));
+    c.image.push_back({p.image[3 * i], p.image[3 * i + 1], p.image[3 * i + 2]});
+  }
+  return mine;
+}
+
+std::unordered_set<std::int64_t> read_particles(hid_t file, const CheckpointMeta& meta, int rank, bool same_layout,
+                                                const std::function<bool(const core::Vec3&, const core::Box&)>& owns,
+                                                core::SimulationCheckpoint& c) {
+  const h5::Handle particles = h5::open_group(file, "particles");
+  const std::vector<std::int64_t> counts = read_particle_counts(particles, meta);
+  hsize_t begin = 0, rows = static_cast<hsize_t>(meta.particles);
+  if (same_layout) {
+    begin = block_begin(counts, rank);
+    rows = static_cast<hsize_t>(counts[static_cast<std::size_t>(rank)]);
+  }
+  return keep_particles(read_particle_rows(particles, begin, rows), same_layout, owns, c);
+}
+
+/// The history entries of the particles kept (`mine`, the pair's smaller id).
+void read_contact_history(hid_t file, const CheckpointMeta& meta, int rank, bool same_layout,
+                          const std::unordered_set<std::int64_t>& mine, core::SimulationCheckpoint& c) {
+  const h5::Handle history = h5::open_group(file, "contact_history");
+  std::vector<std::int64_t> h_counts(static_cast<std::size_t>(meta.ranks));
+  h5::read_rows(history, "rank_counts", 0, h_counts.size(), h_counts.data(), H5T_NATIVE_INT64);
+  hsize_t h_begin = 0, h_rows = 0;
+  for (const auto k : h_counts) {
+    if (k < 0 || k > 64 * meta.particles) throw h5::Error("contact_history/rank_counts holds " + std::to_string(k));
+    h_rows += static_cast<hsize_t>(k);
+  }
+  require_shape(history, "pair", {h_rows, 2});
+  require_shape(history, "tangential_displacement", {h_rows, 3});
+  if (same_layout) {
+    h_begin = block_begin(h_counts, rank);
+    h_rows = static_cast<hsize_t>(h_counts[static_cast<std::size_t>(rank)]);
+  }
+  std::vector<std::int64_t> pairs(2 * h_rows);
+  std::vector<double> values(3 * h_rows);
+  h5::read_rows(history, "pair", h_begin, h_rows, pairs.data(), H5T_NATIVE_INT64);
+  h5::read_rows(history, "tangential_displacement", h_begin, h_rows, values.data(), H5T_NATIVE_DOUBLE);
+  for (std::size_t k = 0; k < h_rows; ++k) {
+    if (!mine.count(pairs[2 * k])) {
+      if (same_layout) throw h5::Error("a contact-history entry of a particle the rank does not own");
+      continue;
+    }
+    c.history.push_back({core::pair_key(pairs[2 * k], pairs[2 * k + 1]),
+                         core::Vec3{values[3 * k], values[3 * k + 1], values[3 * k + 2]}});
+  }
+}
+
+void read_max_overlap(hid_t file, const CheckpointMeta& meta, int rank, bool same_layout,
+                      core::SimulationCheckpoint& c) {
+  std::vector<double> overlap(3 * static_cast<std::size_t>(meta.ranks));
+  h5::read_rows(file, "max_overlap", 0, static_cast<hsize_t>(meta.ranks), overlap.data(), H5T_NATIVE_DOUBLE);
+  // On another layout every rank gets the largest; the one owning its pair keeps it (core::Simulation).
+  std::size_t worst = same_layout ? static_cast<std::size_t>(rank) : 0;
+  if (!same_layout)
+    for (std::size_t r = 0; r < static_cast<std::size_t>(meta.ranks); ++r)
+      if (overlap[3 * r] > overlap[3 * worst]) worst = r;
+  c.max_overlap = overlap[3 * worst];
+  c.worst_i_id = static_cast<std::int64_t>(overlap[3 * worst + 1]);
+  c.worst_j_id = static_cast<std::int64_t>(overlap[3 * worst + 2]);
+}
+
+std::vector<core::StressSample> read_stress_samples(hid_t file) {
+  const h5::Handle samples = h5::open_group(file, "stress_samples");
+  const auto sample_shape = h5::shape(samples, "step");
+  if (sample_shape.size() != 1) throw h5::Error("stress_samples/step is not a list");
+  const hsize_t s = sample_shape[0];
+  require_shape(samples, "value", {s, kSampleWidth});
+  std::vector<std::int64_t> sample_step(s);
+  std::vector<double> sample_values(kSampleWidth * s);
+  h5::read_rows(samples, "step", 0, s, sample_step.data(), H5T_NATIVE_INT64);
+  h5::read_rows(samples, "value", 0, s, sample_values.data(), H5T_NATIVE_DOUBLE);
+  std::vector<core::StressSample> out;
+  for (std::size_t k = 0; k < s; ++k) {
+    core::StressSample x;
+    const double* in = &sample_values[kSampleWidth * k];
+    x.step = sample_step[k];
+    x.time = in[0], x.strain = in[1];
+    std::copy(in + 2, in + 11, x.contact.t.begin());
+    std::copy(in + 11, in + 20, x.fluid.t.begin());
+    std::copy(in + 20, in + 29, x.kinetic.t.begin());
+    x.contacts = static_cast<std::int64_t>(in[29]);
+    x.lubricated = static_cast<std::int64_t>(in[30]);
+    out.push_back(x);
+  }
+  return out;
+}
+
+comm::DecompositionState read_decomposition(hid_t file) {
+  comm::DecompositionState d;
+  const h5::Handle dec = h5::open_group(file, "decomposition");
+  d.rebuilds_since_check = static_cast<int>(h5::read_int_attribute(dec, "rebuilds_since_check"));
+  d.repartitions = static_cast<int>(h5::read_int_attribute(dec, "repartitions"));
+  {
+    const h5::Handle a(H5Aopen(dec, "cells", H5P_DEFAULT), H5Aclose, "opening attribute cells");
+    const h5::Handle space(H5Aget_space(a), H5Sclose, "reading the shape of attribute cells");
+    if (H5Sget_simple_extent_npoints(space) != 3) throw h5::Error("decomposition/cells is not 3 numbers");
+    h5::check(H5Aread(a, H5T_NATIVE_INT, d.cells.data()), "reading attribute cells");
+  }
+  const auto cell_shape = h5::shape(dec, "rank_of_cell");
+  if (cell_shape.size() != 1) throw h5::Error("decomposition/rank_of_cell is not a list");
+  const hsize_t cells = cell_shape[0];
+  d.rank_of_cell.resize(cells);
+  h5::read_rows(dec, "rank_of_cell", 0, cells, d.rank_of_cell.data(), H5T_NATIVE_INT);
+  return d;
+}
+
+/// This rank's share of the state in `file`, checked; throws h5::Error (or a bad allocation) naming what is wrong.
+void read_state(hid_t file, const CheckpointMeta& meta, int rank, int size, bool keep_layout,
+                const std::function<bool(const core::Vec3&, const core::Box&)>& owns, RestoredState& out) {
+  require_layout(file, meta);
+  core::SimulationCheckpoint& c = out.local;
+  c.step = meta.step;
+  c.rebuilds = h5::read_int_attribute(file, "rebuilds");
+  read_boxes(file, c);
+  out.same_layout = meta.ranks == size && keep_layout;
+  const std::unordered_set<std::int64_t> mine = read_particles(file, meta, rank, out.same_layout, owns, c);
+  read_contact_history(file, meta, rank, out.same_layout, mine, c);
+  read_max_overlap(file, meta, rank, out.same_layout, c);
+  c.samples = read_stress_samples(file);
+  out.decomposition = read_decomposition(file);
+}
+
 }  // namespace
 
 void write_checkpoint(MPI_Comm comm, const std::string& path, const core::SimulationCheckpoint& local,
@@ -101,122 +487,15 @@ void write_checkpoint(MPI_Comm comm, const std::string& path, const core::Simula
   const std::string tmp = path + ".tmp";
   {
     const h5::Handle file = h5::create_file(tmp, comm);
-    h5::write_attribute(file, "format", std::string(kCheckpointFormat));
-    h5::write_attribute(file, "format_version", kCheckpointVersion);
-    h5::write_attribute(file, "rheodem_version", std::string(RHEODEM_VERSION));
-    h5::write_attribute(file, "scene_file", meta.scene_file);
-    h5::write_attribute(file, "dt", meta.dt);
-    h5::write_attribute(file, "step", local.step);
-    h5::write_attribute(file, "rebuilds", local.rebuilds);
-    h5::write_attribute(file, "ranks", static_cast<std::int64_t>(size));
-    h5::write_attribute(file, "decomposition", meta.decomposition);
-    h5::write_attribute(file, "run_id", meta.run_id);
-    h5::write_attribute(file, "random_numbers",
-                        std::string("none drawn after the initial packing (particles.seed): nothing to restore"));
-    h5::write_string_dataset(file, "scene", meta.scene_text, root);
-    h5::write_string_dataset(file, "scene_resolved", meta.scene_resolved, root);
-
-    const h5::Handle box = h5::create_group(file, "box");
-    const std::vector<double> now = box_record(local.box), rebuild = box_record(local.rebuild_box);
-    h5::write_rows(box, "now", H5T_IEEE_F64LE, {now.size()}, 0, root ? now.size() : 0, now.data(), H5T_NATIVE_DOUBLE,
-                   true);
-    h5::write_rows(box, "rebuild", H5T_IEEE_F64LE, {rebuild.size()}, 0, root ? rebuild.size() : 0, rebuild.data(),
-                   H5T_NATIVE_DOUBLE, true);
-
-    // Particle and history rows: rank r's block after those of ranks < r.
-    auto layout = [&](std::int64_t mine, std::vector<std::int64_t>& counts) {
-      counts.assign(static_cast<std::size_t>(size), 0);
-      MPI_Allgather(&mine, 1, MPI_INT64_T, counts.data(), 1, MPI_INT64_T, comm);
-      std::int64_t offset = 0;
-      for (int r = 0; r < rank; ++r) offset += counts[static_cast<std::size_t>(r)];
-      std::int64_t total = 0;
-      for (const auto c : counts) total += c;
-      return std::pair<hsize_t, hsize_t>{static_cast<hsize_t>(offset), static_cast<hsize_t>(total)};
-    };
-    std::vector<std::int64_t> counts;
-    const hsize_t n = local.id.size();
-    const auto [offset, total] = layout(static_cast<std::int64_t>(n), counts);
-    h5::write_attribute(file, "particles", static_cast<std::int64_t>(total));
-    const h5::Handle particles = h5::create_group(file, "particles");
-    h5::write_rows(particles, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
-                   H5T_NATIVE_INT64, true);
-    h5::write_rows(particles, "id", H5T_STD_I64LE, {total}, offset, n, local.id.data(), H5T_NATIVE_INT64, true);
-    h5::write_rows(particles, "diameter", H5T_IEEE_F64LE, {total}, offset, n, local.diameter.data(), H5T_NATIVE_DOUBLE,
-                   true);
-    const std::pair<const char*, const std::vector<core::Vec3>*> vectors[] = {
-        {"position", &local.x},  {"position_at_rebuild", &local.x_rebuild},
-        {"velocity", &local.v},  {"angular_velocity", &local.omega},
-        {"force", &local.force}, {"torque", &local.torque}};
-    for (const auto& [name, field] : vectors) {
-      const std::vector<double> flat = flatten(*field);
-      h5::write_rows(particles, name, H5T_IEEE_F64LE, {total, 3}, offset, n, flat.data(), H5T_NATIVE_DOUBLE, true);
-    }
-    std::vector<std::int32_t> image(3 * n);
-    for (std::size_t i = 0; i < n; ++i)
-      image[3 * i] = local.image[i].x, image[3 * i + 1] = local.image[i].y, image[3 * i + 2] = local.image[i].z;
-    h5::write_rows(particles, "image", H5T_STD_I32LE, {total, 3}, offset, n, image.data(), H5T_NATIVE_INT32, true);
-
-    const hsize_t m = local.history.size();
-    const auto [h_offset, h_total] = layout(static_cast<std::int64_t>(m), counts);
-    const h5::Handle history = h5::create_group(file, "contact_history");
-    h5::write_rows(history, "rank_counts", H5T_STD_I64LE, {counts.size()}, 0, root ? counts.size() : 0, counts.data(),
-                   H5T_NATIVE_INT64, true);
-    std::vector<std::int64_t> pairs(2 * m);
-    std::vector<double> values(3 * m);
-    for (std::size_t k = 0; k < m; ++k) {
-      const auto& [key, u] = local.history[k];
-      pairs[2 * k] = key.first;
-      pairs[2 * k + 1] = key.second;
-      values[3 * k] = u.x, values[3 * k + 1] = u.y, values[3 * k + 2] = u.z;
-    }
-    h5::write_rows(history, "pair", H5T_STD_I64LE, {h_total, 2}, h_offset, m, pairs.data(), H5T_NATIVE_INT64, true);
-    h5::write_rows(history, "tangential_displacement", H5T_IEEE_F64LE, {h_total, 3}, h_offset, m, values.data(),
-                   H5T_NATIVE_DOUBLE, true);
-
-    // Per rank: the last force evaluation's largest overlap and its pair (checked at the next step).
-    const double overlap[3] = {local.max_overlap, static_cast<double>(local.worst_i_id),
-                               static_cast<double>(local.worst_j_id)};
-    h5::write_rows(file, "max_overlap", H5T_IEEE_F64LE, {static_cast<hsize_t>(size), 3}, static_cast<hsize_t>(rank), 1,
-                   overlap, H5T_NATIVE_DOUBLE, true);
-
-    const hsize_t s = local.samples.size();
-    std::vector<std::int64_t> sample_step(s);
-    std::vector<double> sample_values(kSampleWidth * s);
-    for (std::size_t k = 0; k < s; ++k) {
-      const core::StressSample& x = local.samples[k];
-      sample_step[k] = x.step;
-      double* out = &sample_values[kSampleWidth * k];
-      out[0] = x.time, out[1] = x.strain;
-      std::copy(x.contact.t.begin(), x.contact.t.end(), out + 2);
-      std::copy(x.fluid.t.begin(), x.fluid.t.end(), out + 11);
-      std::copy(x.kinetic.t.begin(), x.kinetic.t.end(), out + 20);
-      out[29] = static_cast<double>(x.contacts);
-      out[30] = static_cast<double>(x.lubricated);
-    }
-    const h5::Handle samples = h5::create_group(file, "stress_samples");
-    h5::write_rows(samples, "step", H5T_STD_I64LE, {s}, 0, root ? s : 0, sample_step.data(), H5T_NATIVE_INT64, true);
-    h5::write_rows(samples, "value", H5T_IEEE_F64LE, {s, kSampleWidth}, 0, root ? s : 0, sample_values.data(),
-                   H5T_NATIVE_DOUBLE, true);
-
-    const h5::Handle dec = h5::create_group(file, "decomposition");
-    h5::write_attribute(dec, "cells", std::span<const int>(decomposition.cells));
-    h5::write_attribute(dec, "rebuilds_since_check", static_cast<std::int64_t>(decomposition.rebuilds_since_check));
-    h5::write_attribute(dec, "repartitions", static_cast<std::int64_t>(decomposition.repartitions));
-    const hsize_t cells = decomposition.rank_of_cell.size();
-    h5::write_rows(dec, "rank_of_cell", H5T_STD_I32LE, {cells}, 0, root ? cells : 0, decomposition.rank_of_cell.data(),
-                   H5T_NATIVE_INT, true);
+    write_header(file, local, meta, size, root);
+    write_box(file, local, root);
+    write_particles(comm, file, local, root);
+    write_contact_history(comm, file, local, root);
+    write_max_overlap(file, local, rank, size);
+    write_stress_samples(file, local.samples, root);
+    write_decomposition(file, decomposition, root);
   }  // closed (collectively) before it is renamed
-  MPI_Barrier(comm);
-  if (root) {
-    // On disk before it replaces the previous checkpoint, so that not even a crash of the node loses both.
-    const int fd = ::open(tmp.c_str(), O_RDONLY);
-    if (fd >= 0) {
-      ::fsync(fd);
-      ::close(fd);
-    }
-    std::filesystem::rename(tmp, path);
-  }
-  MPI_Barrier(comm);
+  replace_checkpoint(comm, tmp, path, root);
 }
 
 CheckpointMeta read_checkpoint_meta(MPI_Comm comm, const std::string& path) {
@@ -244,168 +523,7 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
   try {
     const CheckpointMeta meta = read_meta(file);
     expected = meta.particles;
-    auto require_shape = [](hid_t group, const std::string& name, const std::vector<hsize_t>& want) {
-      if (h5::shape(group, name) != want) throw h5::Error(name + " does not have the shape this version writes");
-    };
-    const auto ranks_written = static_cast<hsize_t>(meta.ranks);
-    require_shape(file, "max_overlap", {ranks_written, 3});
-    require_shape(file, "particles/rank_counts", {ranks_written});
-    require_shape(file, "contact_history/rank_counts", {ranks_written});
-    require_shape(file, "box/now", {7});
-    require_shape(file, "box/rebuild", {7});
-    core::SimulationCheckpoint& c = out.local;
-    c.step = meta.step;
-    c.rebuilds = h5::read_int_attribute(file, "rebuilds");
-    {
-      const h5::Handle box = h5::open_group(file, "box");
-      std::vector<double> record(7);
-      h5::read_rows(box, "now", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
-      c.box = box_from_record(record);
-      h5::read_rows(box, "rebuild", 0, 7, record.data(), H5T_NATIVE_DOUBLE);
-      c.rebuild_box = box_from_record(record);
-      for (const core::BoxState* b : {&c.box, &c.rebuild_box}) {
-        const bool sane = b->lengths.x > 0 && b->lengths.y > 0 && b->lengths.z > 0 && std::isfinite(b->lengths.x) &&
-                          std::isfinite(b->lengths.y) && std::isfinite(b->lengths.z) &&
-                          std::abs(b->tilt) <= 0.5 * b->lengths.x * (1.0 + 1e-9) + b->lengths.y &&
-                          std::isfinite(b->shear_rate) && std::isfinite(b->total_strain) && b->flip_count >= 0;
-        if (!sane) throw h5::Error("the box it holds is not a valid sheared box");
-      }
-    }
-    out.same_layout = meta.ranks == size && keep_layout;
-
-    const h5::Handle particles = h5::open_group(file, "particles");
-    const auto n_total = static_cast<hsize_t>(meta.particles);
-    std::vector<std::int64_t> counts(static_cast<std::size_t>(meta.ranks));
-    h5::read_rows(particles, "rank_counts", 0, counts.size(), counts.data(), H5T_NATIVE_INT64);
-    std::int64_t sum = 0;
-    for (const auto k : counts) {
-      if (k < 0 || k > meta.particles) throw h5::Error("particles/rank_counts holds " + std::to_string(k));
-      sum += k;
-    }
-    if (sum != meta.particles)
-      throw h5::Error("the rank blocks hold " + std::to_string(sum) + " particles, not " +
-                      std::to_string(meta.particles));
-    for (const char* name : {"id", "diameter"}) require_shape(particles, name, {n_total});
-    for (const char* name :
-         {"position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque", "image"})
-      require_shape(particles, name, {n_total, 3});
-    hsize_t begin = 0, rows = n_total;
-    if (out.same_layout) {
-      begin = 0;
-      for (int r = 0; r < rank; ++r) begin += static_cast<hsize_t>(counts[static_cast<std::size_t>(r)]);
-      rows = static_cast<hsize_t>(counts[static_cast<std::size_t>(rank)]);
-    }
-    std::vector<std::int64_t> id(rows);
-    std::vector<double> diameter(rows);
-    std::vector<std::int32_t> image(3 * rows);
-    h5::read_rows(particles, "id", begin, rows, id.data(), H5T_NATIVE_INT64);
-    h5::read_rows(particles, "diameter", begin, rows, diameter.data(), H5T_NATIVE_DOUBLE);
-    h5::read_rows(particles, "image", begin, rows, image.data(), H5T_NATIVE_INT32);
-    std::vector<double> fields[6];
-    const char* names[6] = {"position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque"};
-    for (int f = 0; f < 6; ++f) {
-      fields[f].resize(3 * rows);
-      h5::read_rows(particles, names[f], begin, rows, fields[f].data(), H5T_NATIVE_DOUBLE);
-    }
-    const core::Box rebuild_box = core::Box::from_state(c.rebuild_box);
-    std::unordered_set<std::int64_t> mine;
-    auto vec = [&](int f, std::size_t i) {
-      return core::Vec3{fields[f][3 * i], fields[f][3 * i + 1], fields[f][3 * i + 2]};
-    };
-    for (std::size_t i = 0; i < rows; ++i) {
-      if (!(diameter[i] > 0.0) || !std::isfinite(diameter[i]))
-        throw h5::Error("particle " + std::to_string(id[i]) + " has diameter " + std::to_string(diameter[i]));
-      for (int f = 0; f < 6; ++f)
-        for (int a = 0; a < 3; ++a)
-          if (!std::isfinite(fields[f][3 * i + static_cast<std::size_t>(a)]))
-            throw h5::Error("particle " + std::to_string(id[i]) + " has a non-finite " + names[f]);
-      if (!out.same_layout && !owns(vec(1, i), rebuild_box)) continue;
-      if (!mine.insert(id[i]).second) throw h5::Error("particle id " + std::to_string(id[i]) + " appears twice");
-      c.id.push_back(id[i]);
-      c.diameter.push_back(diameter[i]);
-      c.x.push_back(vec(0, i));
-      c.x_rebuild.push_back(vec(1, i));
-      c.v.push_back(vec(2, i));
-      c.omega.push_back(vec(3, i));
-      c.force.push_back(vec(4, i));
-      c.torque.push_back(vec(5, i));
-      c.image.push_back({image[3 * i], image[3 * i + 1], image[3 * i + 2]});
-    }
-
-    const h5::Handle history = h5::open_group(file, "contact_history");
-    std::vector<std::int64_t> h_counts(static_cast<std::size_t>(meta.ranks));
-    h5::read_rows(history, "rank_counts", 0, h_counts.size(), h_counts.data(), H5T_NATIVE_INT64);
-    hsize_t h_begin = 0, h_rows = 0;
-    for (const auto k : h_counts) {
-      if (k < 0 || k > 64 * meta.particles) throw h5::Error("contact_history/rank_counts holds " + std::to_string(k));
-      h_rows += static_cast<hsize_t>(k);
-    }
-    require_shape(history, "pair", {h_rows, 2});
-    require_shape(history, "tangential_displacement", {h_rows, 3});
-    if (out.same_layout) {
-      for (int r = 0; r < rank; ++r) h_begin += static_cast<hsize_t>(h_counts[static_cast<std::size_t>(r)]);
-      h_rows = static_cast<hsize_t>(h_counts[static_cast<std::size_t>(rank)]);
-    }
-    std::vector<std::int64_t> pairs(2 * h_rows);
-    std::vector<double> values(3 * h_rows);
-    h5::read_rows(history, "pair", h_begin, h_rows, pairs.data(), H5T_NATIVE_INT64);
-    h5::read_rows(history, "tangential_displacement", h_begin, h_rows, values.data(), H5T_NATIVE_DOUBLE);
-    for (std::size_t k = 0; k < h_rows; ++k) {
-      if (!mine.count(pairs[2 * k])) {
-        if (out.same_layout) throw h5::Error("a contact-history entry of a particle the rank does not own");
-        continue;
-      }
-      c.history.push_back({core::pair_key(pairs[2 * k], pairs[2 * k + 1]),
-                           core::Vec3{values[3 * k], values[3 * k + 1], values[3 * k + 2]}});
-    }
-
-    std::vector<double> overlap(3 * static_cast<std::size_t>(meta.ranks));
-    h5::read_rows(file, "max_overlap", 0, static_cast<hsize_t>(meta.ranks), overlap.data(), H5T_NATIVE_DOUBLE);
-    // On another layout every rank gets the largest; the one owning its pair keeps it (core::Simulation).
-    std::size_t worst = out.same_layout ? static_cast<std::size_t>(rank) : 0;
-    if (!out.same_layout)
-      for (std::size_t r = 0; r < static_cast<std::size_t>(meta.ranks); ++r)
-        if (overlap[3 * r] > overlap[3 * worst]) worst = r;
-    c.max_overlap = overlap[3 * worst];
-    c.worst_i_id = static_cast<std::int64_t>(overlap[3 * worst + 1]);
-    c.worst_j_id = static_cast<std::int64_t>(overlap[3 * worst + 2]);
-
-    const h5::Handle samples = h5::open_group(file, "stress_samples");
-    const auto sample_shape = h5::shape(samples, "step");
-    if (sample_shape.size() != 1) throw h5::Error("stress_samples/step is not a list");
-    const hsize_t s = sample_shape[0];
-    require_shape(samples, "value", {s, kSampleWidth});
-    std::vector<std::int64_t> sample_step(s);
-    std::vector<double> sample_values(kSampleWidth * s);
-    h5::read_rows(samples, "step", 0, s, sample_step.data(), H5T_NATIVE_INT64);
-    h5::read_rows(samples, "value", 0, s, sample_values.data(), H5T_NATIVE_DOUBLE);
-    for (std::size_t k = 0; k < s; ++k) {
-      core::StressSample x;
-      const double* in = &sample_values[kSampleWidth * k];
-      x.step = sample_step[k];
-      x.time = in[0], x.strain = in[1];
-      std::copy(in + 2, in + 11, x.contact.t.begin());
-      std::copy(in + 11, in + 20, x.fluid.t.begin());
-      std::copy(in + 20, in + 29, x.kinetic.t.begin());
-      x.contacts = static_cast<std::int64_t>(in[29]);
-      x.lubricated = static_cast<std::int64_t>(in[30]);
-      c.samples.push_back(x);
-    }
-
-    const h5::Handle dec = h5::open_group(file, "decomposition");
-    out.decomposition.rebuilds_since_check = static_cast<int>(h5::read_int_attribute(dec, "rebuilds_since_check"));
-    out.decomposition.repartitions = static_cast<int>(h5::read_int_attribute(dec, "repartitions"));
-    {
-      const h5::Handle a(H5Aopen(dec, "cells", H5P_DEFAULT), H5Aclose, "opening attribute cells");
-      const h5::Handle space(H5Aget_space(a), H5Sclose, "reading the shape of attribute cells");
-      if (H5Sget_simple_extent_npoints(space) != 3) throw h5::Error("decomposition/cells is not 3 numbers");
-      h5::check(H5Aread(a, H5T_NATIVE_INT, out.decomposition.cells.data()), "reading attribute cells");
-    }
-    const auto cell_shape = h5::shape(dec, "rank_of_cell");
-    if (cell_shape.size() != 1) throw h5::Error("decomposition/rank_of_cell is not a list");
-    const hsize_t cells = cell_shape[0];
-    out.decomposition.rank_of_cell.resize(cells);
-    h5::read_rows(dec, "rank_of_cell", 0, cells, out.decomposition.rank_of_cell.data(), H5T_NATIVE_INT);
+    read_state(file, meta, rank, size, keep_layout, owns, out);
   } catch (const std::exception& e) {  // h5::Error, or a bad allocation from damaged sizes
     error = unusable(path, e.what());
   }

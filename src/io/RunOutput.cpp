@@ -63,56 +63,41 @@ void put_stopping(JsonWriter& json, const StoppingReport& s) {
   json.value("method", "MSER-5 transient end (White 1997), block-averaged relative errors over the steady part");
   json.end_object();
 }
-}  // namespace
 
-void write_summary_json(const std::string& path, const Scene& scene, const RunReport& r) {
-  AtomicFile file(path);
-  JsonWriter json(file.stream());
-  const double gammadot = scene.gammadot_hat, eta = scene.eta_hat;
-  const double inf = std::numeric_limits<double>::infinity();
-  json.begin_object();
-  json.value("phi", r.phi).value("gammadot_hat", gammadot).value("eta_hat", eta);
-  json.value("St", eta > 0.0 ? gammadot / eta : inf);  // written as null when there is no fluid
-  json.value("N", static_cast<std::int64_t>(r.n_particles));
-  json.value("steps", r.steps).value("strain", r.strain).value("dt", r.dt);
-  json.value("steps_wanted", r.steps_wanted).value("completed", r.completed);
-  if (!r.stopped_by.empty()) json.value("stopped_by", r.stopped_by);
-  if (r.restarted_from_step >= 0) json.value("restarted_from_step", r.restarted_from_step);
-  json.value("steps_this_run", r.steps_this_run);
-  json.value("wall_seconds", r.wall_seconds);
-  json.value("particle_steps_per_second",
-             r.wall_seconds > 0
-                 ? static_cast<double>(r.n_particles) * static_cast<double>(r.steps_this_run) / r.wall_seconds
-                 : 0.0);
-  if (r.steady) {
-    const auto& s = *r.steady;
-    put_mean_error(json, "sigma_xy", s.sigma_xy);
-    put_mean_error(json, "pressure", s.pressure);
-    put_mean_error(json, "sigma_xy_contact", s.sigma_xy_contact);
-    put_mean_error(json, "sigma_xy_fluid", s.sigma_xy_fluid);
-    put_mean_error(json, "sigma_xy_kinetic", s.sigma_xy_kinetic);
-    put_mean_error(json, "pressure_contact", s.pressure_contact);
-    put_mean_error(json, "pressure_fluid", s.pressure_fluid);
-    put_mean_error(json, "pressure_kinetic", s.pressure_kinetic);
-    put_optional(json, "eta_s", s.eta_s);
-    put_optional(json, "mu", s.mu);
-    put_optional(json, "I_V", s.i_v);
-    put_optional(json, "I_I", s.i_i);
-    put_mean_error(json, "N1", s.n1);
-    put_mean_error(json, "N2", s.n2);
-    put_mean_error(json, "contacts_per_particle", s.contacts_per_particle);
-    put_mean_error(json, "lubricated_per_particle", s.lubricated_per_particle);
-    json.begin_object("averaging")
-        .value("samples", static_cast<std::int64_t>(s.samples))
-        .value("from_strain", s.from_strain)
-        .value("from_step", s.from_step)
-        .value("block_samples", static_cast<std::int64_t>(s.block))
-        .value("method", "block averaging (Flyvbjerg-Petersen), largest error with >= 16 blocks")
-        .end_object();
-  } else {
+/// The steady state's means with their errors, or why there is none.
+void put_steady_state(JsonWriter& json, const RunReport& r) {
+  if (!r.steady) {
     json.value("steady_state_error", r.steady_error);
+    return;
   }
-  put_stopping(json, r.stopping);
+  const auto& s = *r.steady;
+  put_mean_error(json, "sigma_xy", s.sigma_xy);
+  put_mean_error(json, "pressure", s.pressure);
+  put_mean_error(json, "sigma_xy_contact", s.sigma_xy_contact);
+  put_mean_error(json, "sigma_xy_fluid", s.sigma_xy_fluid);
+  put_mean_error(json, "sigma_xy_kinetic", s.sigma_xy_kinetic);
+  put_mean_error(json, "pressure_contact", s.pressure_contact);
+  put_mean_error(json, "pressure_fluid", s.pressure_fluid);
+  put_mean_error(json, "pressure_kinetic", s.pressure_kinetic);
+  put_optional(json, "eta_s", s.eta_s);
+  put_optional(json, "mu", s.mu);
+  put_optional(json, "I_V", s.i_v);
+  put_optional(json, "I_I", s.i_i);
+  put_mean_error(json, "N1", s.n1);
+  put_mean_error(json, "N2", s.n2);
+  put_mean_error(json, "contacts_per_particle", s.contacts_per_particle);
+  put_mean_error(json, "lubricated_per_particle", s.lubricated_per_particle);
+  json.begin_object("averaging")
+      .value("samples", static_cast<std::int64_t>(s.samples))
+      .value("from_strain", s.from_strain)
+      .value("from_step", s.from_step)
+      .value("block_samples", static_cast<std::int64_t>(s.block))
+      .value("method", "block averaging (Flyvbjerg-Petersen), largest error with >= 16 blocks")
+      .end_object();
+}
+
+/// The box, the time step and where the wall time went.
+void put_box_and_costs(JsonWriter& json, const Scene& scene, const RunReport& r) {
   json.begin_object("box")
       .value("lx", r.box_lengths.x)
       .value("ly", r.box_lengths.y)
@@ -140,6 +125,9 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("frame_seconds", r.run_file_seconds)
       .end_object();
   json.begin_object("checkpoint").value("written", r.checkpoints).value("seconds", r.checkpoint_seconds).end_object();
+}
+
+void put_parallel(JsonWriter& json, const RunReport& r) {
   json.value("neighbor_rebuilds", r.rebuilds);
   json.value("neighbor_pairs_per_particle", r.neighbor_pairs_per_particle);
   json.value("ranks", static_cast<std::int64_t>(r.ranks));
@@ -152,6 +140,33 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("halo_messages_per_step", r.parallel.halo_messages_per_step)
       .value("load_imbalance", r.parallel.work_mean > 0 ? r.parallel.work_max / r.parallel.work_mean : 1.0)
       .end_object();
+}
+
+}  // namespace
+
+void write_summary_json(const std::string& path, const Scene& scene, const RunReport& r) {
+  AtomicFile file(path);
+  JsonWriter json(file.stream());
+  const double gammadot = scene.gammadot_hat, eta = scene.eta_hat;
+  const double inf = std::numeric_limits<double>::infinity();
+  json.begin_object();
+  json.value("phi", r.phi).value("gammadot_hat", gammadot).value("eta_hat", eta);
+  json.value("St", eta > 0.0 ? gammadot / eta : inf);  // written as null when there is no fluid
+  json.value("N", static_cast<std::int64_t>(r.n_particles));
+  json.value("steps", r.steps).value("strain", r.strain).value("dt", r.dt);
+  json.value("steps_wanted", r.steps_wanted).value("completed", r.completed);
+  if (!r.stopped_by.empty()) json.value("stopped_by", r.stopped_by);
+  if (r.restarted_from_step >= 0) json.value("restarted_from_step", r.restarted_from_step);
+  json.value("steps_this_run", r.steps_this_run);
+  json.value("wall_seconds", r.wall_seconds);
+  json.value("particle_steps_per_second",
+             r.wall_seconds > 0
+                 ? static_cast<double>(r.n_particles) * static_cast<double>(r.steps_this_run) / r.wall_seconds
+                 : 0.0);
+  put_steady_state(json, r);
+  put_stopping(json, r.stopping);
+  put_box_and_costs(json, scene, r);
+  put_parallel(json, r);
   json.value("kernel", r.kernel);
   json.value("version", "rheodem " RHEODEM_VERSION);
   json.value("scene_file", scene.source);
