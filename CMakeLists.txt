@@ -99,7 +99,7 @@ add_library(rheodem::io ALIAS rheodem_io)
 add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/OutputDirectory.cpp src/app/ExportCommand.cpp
   src/app/AnalyzeCommand.cpp src/app/ModelCommand.cpp src/app/Process.cpp src/app/CampaignTask.cpp
   src/app/CampaignStatus.cpp src/app/CampaignRunner.cpp src/app/SlurmScript.cpp src/app/SweepCommand.cpp
-  src/app/CollectCommand.cpp src/app/BuildInfo.cpp)
+  src/app/CollectCommand.cpp src/app/BuildInfo.cpp src/app/SteadyStop.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 nlohmann_json::nlohmann_json
                                       rheodem_warnings)

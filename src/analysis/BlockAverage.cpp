@@ -35,21 +35,34 @@ double block_standard_error(std::span<const double> series, std::size_t block) {
   return standard_error(block_means(series, block));
 }
 
-MeanError block_average(std::span<const double> series) {
+BlockErrors block_errors(std::span<const double> series) {
   if (series.empty()) throw std::invalid_argument("block_average of an empty series");
-  MeanError r;
+  BlockErrors r;
   r.samples = series.size();
   r.mean = mean_of(series);
-  r.error = block_standard_error(series, 1);
+  r.ladder.push_back(block_standard_error(series, 1));
+  for (std::size_t block = 2; series.size() / block >= kMinBlocks; block *= 2)
+    r.ladder.push_back(block_standard_error(series, block));
+  return r;
+}
+
+MeanError BlockErrors::average() const {
+  MeanError r;
+  r.samples = samples;
+  r.mean = mean;
+  r.error = ladder.front();
   r.block = 1;
-  for (std::size_t block = 2; series.size() / block >= kMinBlocks; block *= 2) {
-    const double e = block_standard_error(series, block);
-    if (e > r.error) {
-      r.error = e;
+  for (std::size_t k = 1, block = 2; k < ladder.size(); ++k, block *= 2) {
+    if (ladder[k] > r.error) {
+      r.error = ladder[k];
       r.block = block;
     }
   }
   return r;
+}
+
+MeanError block_average(std::span<const double> series) {
+  return block_errors(series).average();
 }
 
 MeanError derived_average(const std::vector<std::span<const double>>& series, std::size_t block,

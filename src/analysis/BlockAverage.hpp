@@ -22,7 +22,20 @@ struct MeanError {
   std::size_t samples = 0;
 };
 
-/// Mean and blocked standard error of a series (n ≥ 1; with fewer than 2 kMinBlocks samples, the naive error).
+/// A series' mean and its error ladder: the standard errors of its block means for blocks of 1, 2, 4, ... samples,
+/// ladder[k] for blocks of 2^k: block 1 always, longer blocks while they leave at least kMinBlocks blocks.
+struct BlockErrors {
+  double mean = 0.0;
+  std::size_t samples = 0;
+  std::vector<double> ladder;
+  /// The mean with the largest error of the ladder (the first block length that reaches it).
+  MeanError average() const;
+};
+/// One pass over the block lengths (n ≥ 1).
+BlockErrors block_errors(std::span<const double> series);
+
+/// Mean and blocked standard error of a series (n ≥ 1; with fewer than 2 kMinBlocks samples, the naive error):
+/// block_errors(series).average().
 MeanError block_average(std::span<const double> series);
 
 /// Standard error of the block means of `series` for blocks of `block` samples (the trailing partial block dropped).

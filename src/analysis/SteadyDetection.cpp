@@ -44,15 +44,18 @@ Truncation mser5(std::span<const double> series) {
 }
 
 bool block_error_converged(std::span<const double> series) {
+  return !series.empty() && block_error_converged(block_errors(series));
+}
+
+bool block_error_converged(const BlockErrors& errors) {
   // Block lengths 1, 2, 4, ... leaving at least kMinBlocks blocks; K the largest. Below the correlation time the
   // error grows as √b (a factor 2 over two doublings); on the plateau it stays, within the scatter of the largest
   // blocks' estimate, ≈ 1/√(2 (kMinBlocks − 1)) ≈ 0.18 of it. Levelled off: e_K ≤ (1 + 2 × 0.18) e_{K−2}.
-  std::vector<double> errors;
-  for (std::size_t block = 1; series.size() / block >= kMinBlocks; block *= 2)
-    errors.push_back(block_standard_error(series, block));
-  if (errors.size() < 3) return false;
+  // (The ladder's block 1 is there even with fewer than kMinBlocks samples; three rungs need 4 kMinBlocks.)
+  const std::vector<double>& e = errors.ladder;
+  if (e.size() < 3) return false;
   const double scatter = 1.0 / std::sqrt(2.0 * static_cast<double>(kMinBlocks - 1));
-  return errors.back() <= (1.0 + 2.0 * scatter) * errors[errors.size() - 3];
+  return e.back() <= (1.0 + 2.0 * scatter) * e[e.size() - 3];
 }
 
 SteadyVerdict test_steady(const std::vector<core::StressSample>& samples, const SteadyTest& test) {
@@ -73,14 +76,15 @@ SteadyVerdict test_steady(const std::vector<core::StressSample>& samples, const 
   if (v.steady_samples >= 2) {
     const auto steady_s = std::span<const double>(sigma_xy).subspan(v.first_sample);
     const auto steady_p = std::span<const double>(pressure).subspan(v.first_sample);
-    const MeanError es = block_average(steady_s), ep = block_average(steady_p);
+    const BlockErrors ladder_s = block_errors(steady_s), ladder_p = block_errors(steady_p);
+    const MeanError es = ladder_s.average(), ep = ladder_p.average();
     auto relative = [](const MeanError& e) {
       return e.mean != 0.0 ? std::abs(e.error / e.mean) : std::numeric_limits<double>::infinity();
     };
     v.error_sigma_xy = relative(es);
     v.error_pressure = relative(ep);
     v.independent_blocks = v.steady_samples / std::max(es.block, ep.block);
-    v.errors_converged = block_error_converged(steady_s) && block_error_converged(steady_p);
+    v.errors_converged = block_error_converged(ladder_s) && block_error_converged(ladder_p);
   } else {
     v.error_sigma_xy = v.error_pressure = std::numeric_limits<double>::infinity();
   }

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "analysis/BlockAverage.hpp"
 #include "core/Simulation.hpp"
 
 namespace rheodem::analysis {
@@ -39,6 +40,8 @@ Truncation mser5(std::span<const double> series);
 /// Flyvbjerg & Petersen): the largest blocks are longer than the correlation time, so the error is not an
 /// underestimate. Fewer than 4 kMinBlocks samples: not converged.
 bool block_error_converged(std::span<const double> series);
+/// The same from the series' error ladder (analysis/BlockAverage.hpp), without recomputing it.
+bool block_error_converged(const BlockErrors& errors);
 
 struct SteadyTest {
   double target_error = 0.03;  ///< relative standard error wanted for σ_xy and P

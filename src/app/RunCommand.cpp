@@ -15,6 +15,7 @@
 #include "analysis/Rheology.hpp"
 #include "analysis/SteadyDetection.hpp"
 #include "app/OutputDirectory.hpp"
+#include "app/SteadyStop.hpp"
 #include "comm/HaloExchange.hpp"
 #include "core/Packing.hpp"
 #include "core/Simulation.hpp"
@@ -187,46 +188,6 @@ std::string drop_resolved_key(const std::string& text, const std::string& sectio
   }
   return out.str();
 }
-
-/// The steady-state stopping rule of a run (analysis/SteadyDetection.hpp): tested every kCheckStrain of strain, at a
-/// sampling step, so that the steps it is tested at depend only on the scene and dt (the same on every rank count and
-/// after a restart).
-class SteadyStop {
- public:
-  static constexpr double kCheckStrain = 0.05;
-
-  SteadyStop(const io::Scene& scene, double strain_per_step) : enabled_(scene.stops_when_steady()) {
-    if (scene.stops_when_steady()) {
-      test_.target_error = *scene.target_error;
-      test_.min_strain = *scene.min_strain;
-    }
-    const auto steps = static_cast<std::int64_t>(std::ceil(kCheckStrain / std::max(strain_per_step, 1e-300)));
-    every_ = std::max<std::int64_t>(1, (steps + scene.sample_every - 1) / scene.sample_every) * scene.sample_every;
-  }
-  bool checks_at(std::int64_t step) const { return enabled_ && step % every_ == 0; }
-  analysis::SteadyVerdict test(const std::vector<core::StressSample>& samples) const {
-    return analysis::test_steady(samples, test_);
-  }
-  /// The verdict at the end of a run, for summary.json and the console. A fixed-length run is tested too (with the
-  /// default target), so that a user learns whether its discarded start-up covered the transient.
-  io::StoppingReport verdict(const std::vector<core::StressSample>& samples, const io::Scene& scene) const {
-    io::StoppingReport r;
-    r.mode = enabled_ ? "steady" : "length";
-    r.target_error = test_.target_error;
-    r.test = test(samples);
-    r.transient_end_strain = r.test.transient_end_strain;
-    if (!enabled_ && r.test.settled && scene.gammadot_hat > 0.0 && r.transient_end_strain > scene.discard_strain)
-      r.warning = "the averages include part of the start-up transient: MSER-5 finds it ends at strain " +
-                  std::to_string(r.transient_end_strain) +
-                  ", after run.discard_strain = " + std::to_string(scene.discard_strain);
-    return r;
-  }
-
- private:
-  bool enabled_;
-  analysis::SteadyTest test_;
-  std::int64_t every_ = 1;
-};
 
 /// The console's account of the steady-state test: what was found, and a warning when the result is not steady.
 void print_stopping(const io::StoppingReport& s, double strain) {
