@@ -21,7 +21,7 @@ find_package(MPI REQUIRED COMPONENTS CXX)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(toml11 REQUIRED CONFIG)
-find_package(nlohmann_json 3 REQUIRED CONFIG)  # Debian nlohmann-json3-dev: reading summaries and manifests
+find_package(nlohmann_json 3 REQUIRED CONFIG)  # Debian nlohmann-json3-dev: summaries, manifests, parameter files
 set(HDF5_PREFER_PARALLEL ON)
 find_package(HDF5 REQUIRED COMPONENTS C)
 if(NOT HDF5_IS_PARALLEL)
@@ -85,7 +85,6 @@ add_library(rheodem_io STATIC
   src/io/AnalysisOutput.cpp
   src/io/Checkpoint.cpp
   src/io/Xdmf.cpp
-  src/io/JsonReader.cpp
   src/io/ModelParamsFile.cpp
   src/io/Expression.cpp
   src/io/Sweep.cpp

@@ -9,7 +9,6 @@
 
 #include "analysis/ConstitutiveModel.hpp"
 #include "analysis/Regime.hpp"
-#include "io/JsonReader.hpp"
 #include "io/ModelParamsFile.hpp"
 #include "io/Scene.hpp"
 
@@ -243,19 +242,31 @@ TEST_CASE("model parameter files: JSON (as fit_model.py writes) and TOML", "[mod
   CHECK_THROWS_WITH(io::read_model_params("/nonexistent/model_fit.json"), Catch::Contains("cannot read"));
 }
 
-TEST_CASE("JSON reader: values, escapes, NaN tokens, errors with line and column", "[model]") {
-  const auto v = io::parse_json(R"( {"a": [1, -2.5e3, true, false, null], "s": "x\"y\u00e9\n", "n": NaN} )");
-  REQUIRE(v.is_object());
-  const auto* a = v.find("a");
-  REQUIRE(a);
-  REQUIRE(a->items.size() == 5);
-  CHECK(a->items[1].number == -2500.0);
-  CHECK(a->items[2].boolean);
-  CHECK_FALSE(a->items[3].boolean);
-  CHECK(a->items[4].kind == io::JsonValue::Kind::Null);
-  CHECK(v.find("s")->string == "x\"y\xc3\xa9\n");
-  CHECK(std::isnan(v.find("n")->number));
-  CHECK_THROWS_WITH(io::parse_json("{\n  \"a\": 01x\n}"), Catch::Contains("line 2"));
-  CHECK_THROWS_WITH(io::parse_json("[1, 2"), Catch::Contains("expected ',' or ']'"));
-  CHECK_THROWS_WITH(io::parse_json("{} x"), Catch::Contains("after the JSON value"));
+TEST_CASE("Model parameter JSON: Python's NaN tokens, escapes, errors naming the file, line and column", "[model]") {
+  // Python's json.dump writes NaN and Infinity (allow_nan): read where they are not parameters, refused where they are.
+  const std::string python = write_temp("python.json",
+                                        "{\"parameters\": {\"phi_c\": 0.57, \"mu_b\": {\"value\": 0.3,"
+                                        " \"stderr\": NaN}},\n \"chi2\": [Infinity, -Infinity],"
+                                        " \"note\": \"NaN \\\"Infinity\\\" \\u00e9\"}");
+  const auto p = io::read_model_params(python);
+  CHECK(p.phi_c == 0.57);
+  CHECK(p.mu_b == 0.3);
+  const std::string nan = write_temp("nan.json", "{\"parameters\": {\"phi_c\": NaN}}");
+  CHECK_THROWS_WITH(io::read_model_params(nan), Catch::Contains(nan) && Catch::Contains("parameters.phi_c") &&
+                                                    Catch::Contains("not a finite number"));
+  const std::string huge = write_temp("huge.json", "{\"parameters\": {\"phi_c\": 1e999}}");
+  CHECK_THROWS_WITH(io::read_model_params(huge),
+                    Catch::Contains(huge + ": not valid JSON") && Catch::Contains("1e999"));
+  const std::string no_value = write_temp("novalue.json", "{\"parameters\": {\"phi_c\": {\"stderr\": 0.1}}}");
+  CHECK_THROWS_WITH(io::read_model_params(no_value), Catch::Contains("parameters.phi_c"));
+  const std::string bad_number = write_temp("badnumber.json", "{\n  \"parameters\": {\"phi_c\": 01x}\n}");
+  CHECK_THROWS_WITH(io::read_model_params(bad_number), Catch::Contains(bad_number + ": not valid JSON") &&
+                                                           Catch::Contains("line 2") &&
+                                                           !Catch::Contains("json.exception"));
+  CHECK_THROWS_WITH(io::read_model_params(write_temp("open.json", "{\"parameters\": [1, 2")),
+                    Catch::Contains("not valid JSON") && Catch::Contains("line 1"));
+  CHECK_THROWS_WITH(io::read_model_params(write_temp("trailing.json", "{\"parameters\": {}} x")),
+                    Catch::Contains("not valid JSON"));
+  CHECK_THROWS_WITH(io::read_model_params(write_temp("array.json", "{\"parameters\": [0.5]}")),
+                    Catch::Contains("no \"parameters\" object"));
 }

@@ -2,10 +2,10 @@
 
 #include <cmath>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <toml.hpp>
 
-#include "io/JsonReader.hpp"
 #include "io/Scene.hpp"
 
 namespace rheodem::io {
@@ -20,22 +20,62 @@ std::string read_text(const std::string& path) {
   return text.str();
 }
 
-analysis::ModelParams from_json(const std::string& path, const std::string& text, analysis::ModelParams params) {
-  JsonValue doc;
-  try {
-    doc = parse_json(text);
-  } catch (const JsonError& e) {
-    throw SceneError(path + ": not valid JSON: " + e.what());
+using Json = nlohmann::ordered_json;
+
+/// The text with the NaN, Infinity and -Infinity tokens that Python's json module writes (allow_nan, its default)
+/// outside strings replaced by null, which strict JSON has: a parameter given so is then not a finite number, as it
+/// would not be either way, and such a token under another key is ignored like the key itself. Lines are kept, so
+/// the parser's line numbers are the file's.
+std::string python_tokens_as_null(const std::string& text) {
+  std::string out;
+  out.reserve(text.size());
+  bool in_string = false;
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (in_string) {
+      out += c;
+      if (c == '\\' && i + 1 < text.size())
+        out += text[++i];
+      else if (c == '"')
+        in_string = false;
+      continue;
+    }
+    if (c == '"') in_string = true;
+    bool replaced = false;
+    for (const std::string_view token : {"NaN", "Infinity", "-Infinity"}) {
+      if (text.compare(i, token.size(), token) == 0) {
+        out += "null";
+        i += token.size() - 1;
+        replaced = true;
+        break;
+      }
+    }
+    if (!replaced) out += c;
   }
-  const JsonValue* table = doc.is_object() ? doc.find("parameters") : nullptr;
+  return out;
+}
+
+/// The parser's message without its "[json.exception.parse_error.101] " tag: "parse error at line L, column C: ...".
+std::string parse_error_message(const std::string& what) {
+  const auto tag_end = what.find("] ");
+  return what.rfind("[json.exception.", 0) == 0 && tag_end != std::string::npos ? what.substr(tag_end + 2) : what;
+}
+
+analysis::ModelParams from_json(const std::string& path, const std::string& text, analysis::ModelParams params) {
+  Json doc;
+  try {
+    doc = Json::parse(python_tokens_as_null(text));
+  } catch (const Json::exception& e) {  // a parse error, or a number beyond double's range (out_of_range)
+    throw SceneError(path + ": not valid JSON: " + parse_error_message(e.what()));
+  }
+  const Json* table = doc.is_object() && doc.contains("parameters") ? &doc.at("parameters") : nullptr;
   if (!table || !table->is_object()) throw SceneError(path + ": no \"parameters\" object");
-  for (std::size_t k = 0; k < table->keys.size(); ++k) {
-    const std::string& name = table->keys[k];
-    const JsonValue* v = &table->items[k];
-    if (v->is_object()) v = v->find("value");
-    if (!v || !v->is_number() || !std::isfinite(v->number))
+  for (const auto& [name, value] : table->items()) {
+    const Json* v = &value;
+    if (v->is_object()) v = v->contains("value") ? &v->at("value") : nullptr;
+    if (!v || !v->is_number() || !std::isfinite(v->get<double>()))
       throw SceneError(path + ": parameters." + name + " is not a finite number (nor an object with one as \"value\")");
-    set_model_param(params, name, v->number, path);
+    set_model_param(params, name, v->get<double>(), path);
   }
   return params;
 }
