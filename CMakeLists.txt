@@ -154,6 +154,7 @@ message(STATUS "rheodem ${PROJECT_VERSION}, git ${RHEODEM_GIT_COMMIT}")
 install(TARGETS rheodem RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(PROGRAMS scripts/plot_analysis.py scripts/regime_model.py scripts/fit_model.py scripts/plot_regimes.py
         DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scripts)
+install(FILES scripts/script_io.py DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scripts)  # imported by the scripts
 install(FILES scenes/default.toml scenes/physics-test.toml scenes/study.toml scenes/study-microstructure.toml
         DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scenes)
 install(FILES README.md ARCHITECTURE.md DESTINATION ${CMAKE_INSTALL_DOCDIR})

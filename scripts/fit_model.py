@@ -41,13 +41,13 @@ import json
 import math
 import os
 import sys
-import tempfile
 
 import numpy as np
 from scipy.optimize import least_squares
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import regime_model as rm  # noqa: E402
+from script_io import write_text_atomic  # noqa: E402
 
 TERMS = {  # term -> (its parameters, the regimes whose points constrain it)
     "hard_contact": (("alpha_c_hard", "beta_c_hard"), ("inertial",)),
@@ -491,24 +491,6 @@ def phi_c_from_xi(table):
 
 
 # ------------------------------------------------------------------------------------------------- output
-def atomic_write(path, text):
-    directory, base = os.path.split(path)
-    fd, tmp = tempfile.mkstemp(dir=directory or ".", prefix="." + base + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def clean(x):
     """JSON-safe: nan/inf -> None, numpy scalars -> float."""
     if isinstance(x, dict):
@@ -681,9 +663,9 @@ def main(argv=None):
         return 2
     try:
         os.makedirs(args.out, exist_ok=True)
-        atomic_write(os.path.join(args.out, "model_fit.json"), json_document(result))
-        atomic_write(os.path.join(args.out, "model_fit.md"), markdown(result))
-        atomic_write(os.path.join(args.out, "model_fit.csv"), csv_text(result))
+        write_text_atomic(os.path.join(args.out, "model_fit.json"), json_document(result))
+        write_text_atomic(os.path.join(args.out, "model_fit.md"), markdown(result))
+        write_text_atomic(os.path.join(args.out, "model_fit.csv"), csv_text(result))
     except OSError as e:
         print(f"fit_model.py: error: {args.out}: cannot write: {e}", file=sys.stderr)
         return 1

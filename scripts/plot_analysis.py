@@ -35,17 +35,16 @@ Needs only numpy and matplotlib.
 """
 import argparse
 import csv
-import json
 import math
 import os
 import sys
-import tempfile
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from script_io import InputError, draw_figures, number_cell, read_json_object, save_figure_atomic  # noqa: E402
 
 FABRIC_COMPONENTS = ("xx", "xy", "xz", "yy", "yz", "zz")
 # name -> (required columns, all allowed columns in their documented order); the required columns other than c
@@ -64,10 +63,6 @@ LAYOUTS = {
 CONTACT_COLOUR = "tab:blue"
 LUBRICATION_COLOUR = "tab:orange"
 KINETIC_COLOUR = "tab:green"
-
-
-class InputError(Exception):
-    """A malformed input file; the message names it."""
 
 
 # ------------------------------------------------------------------------------------------------- reading
@@ -102,12 +97,7 @@ def read_csv(path, name):
         if len(row) != len(header):
             raise InputError(f"{path}:{lineno}: {len(row)} fields, the header has {len(header)}")
         for h, cell in zip(header, row):
-            cell = cell.strip()
-            try:
-                value = float(cell) if cell else math.nan
-            except ValueError:
-                raise InputError(f"{path}:{lineno}: column '{h}': not a number: {cell!r}")
-            data[h].append(value)
+            data[h].append(number_cell(path, lineno, h, cell))
     columns = {h: np.array(v, dtype=float) for h, v in data.items()}
     for h in required:
         if h != "c" and columns[h].size and not np.all(np.isfinite(columns[h])):
@@ -116,14 +106,7 @@ def read_csv(path, name):
 
 
 def read_json(path):
-    try:
-        with open(path) as f:
-            value = json.load(f)
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(f"{path}: cannot read as JSON: {e}")
-    if not isinstance(value, dict):
-        raise InputError(f"{path}: expected a JSON object at the top level")
-    return value
+    return read_json_object(path)
 
 
 def lookup(tree, *keys):
@@ -184,23 +167,8 @@ def set_title(fig, heading, meta):
 
 # ------------------------------------------------------------------------------------------------- writing
 def save_atomic(fig, path):
-    directory, base = os.path.split(path)
-    fd, tmp = tempfile.mkstemp(dir=directory or ".", prefix="." + base + ".", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=120)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    finally:
-        plt.close(fig)
+    """The figure as PNG at `path`, atomically (script_io.save_figure_atomic); closed either way."""
+    save_figure_atomic(fig, path)
 
 
 # ------------------------------------------------------------------------------------------------- figures
@@ -468,25 +436,13 @@ def main(argv=None):
         return 1
     if not meta:
         print(f"note: no {json_path}: figures without the run parameters and fitted values")
-    written = []
-    for figure, source, draw in FIGURES:
+    def job(figure, source, draw):
         out = os.path.join(directory, figure)
         if source not in tables:
-            print(f"note: skipped {figure}: {os.path.join(directory, source)} not found")
-            continue
-        try:
-            desc, why = draw(tables[source], meta, out)
-        except OSError as e:
-            print(f"error: {out}: cannot write: {e}", file=sys.stderr)
-            return 1
-        if why:
-            print(f"note: skipped {figure}: {why}")
-        else:
-            written.append(f"{out}: {desc}")
-    print("figures written:" if written else "no figures written")
-    for line in written:
-        print("  " + line)
-    return 0
+            return figure, out, lambda: (None, f"{os.path.join(directory, source)} not found")
+        return figure, out, lambda: draw(tables[source], meta, out)
+
+    return draw_figures([job(*figure) for figure in FIGURES])
 
 
 if __name__ == "__main__":

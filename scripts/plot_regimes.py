@@ -37,7 +37,6 @@ before any figure is written; a figure that cannot be written is exit 1. Each PN
 and renamed (a figure is the old one or the complete new one). Prints each figure written with what it shows.
 """
 import argparse
-import json
 import math
 import os
 import sys
@@ -51,7 +50,7 @@ import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import regime_model as rm  # noqa: E402
-from plot_analysis import save_atomic  # noqa: E402  (Agg, temporary file in the target directory, rename)
+from script_io import draw_figures, load_json, save_figure_atomic  # noqa: E402
 
 FIG_ETA = 2.15e-3  # the paper's Fig. 2
 SLOW_RATE = 1e-2  # "gammadot_hat << 1" of Fig. 7: points above it are left out of the divergence plot
@@ -129,7 +128,7 @@ def legend_outside(ax, fig, **kw):
 def finish(fig, out, heading):
     fig.suptitle(heading, fontsize=11)
     fig.tight_layout()
-    save_atomic(fig, out)
+    save_figure_atomic(fig, out)
 
 
 def viscosity(t):
@@ -550,11 +549,7 @@ def analysis_records(directory):
         if "analysis.json" not in files:
             continue
         path = os.path.join(root, "analysis.json")
-        try:
-            with open(path) as f:
-                doc = json.load(f)
-        except (OSError, UnicodeDecodeError, ValueError) as e:
-            raise rm.InputError(f"{path}: cannot read as JSON: {e}")
+        doc = load_json(path)
         if not isinstance(doc, dict) or not all(isinstance(doc.get(k), (int, float)) for k in
                                                 ("phi", "gammadot_hat", "eta_hat")):
             raise rm.InputError(f"{path}: no numeric phi, gammadot_hat and eta_hat")
@@ -657,22 +652,11 @@ def main(argv=None):
         print(f"note: {unsteady} unsteady row(s) (steady_realisations == 0) left out")
     if records:
         print(f"note: {records} analysis.json file(s) read from {args.analysis_dir}")
-    written = []
-    for name, draw in FIGURES:
+    def job(name, draw):
         out = os.path.join(args.out, name)
-        try:
-            desc, why = draw(ctx, out)
-        except OSError as e:
-            print(f"plot_regimes.py: error: {out}: cannot write: {e}", file=sys.stderr)
-            return 1
-        if why:
-            print(f"note: skipped {name}: {why}")
-        else:
-            written.append(f"{out}: {desc}")
-    print("figures written:" if written else "no figures written")
-    for line in written:
-        print("  " + line)
-    return 0
+        return name, out, lambda: draw(ctx, out)
+
+    return draw_figures([job(*figure) for figure in FIGURES], error_prefix="plot_regimes.py: ")
 
 
 if __name__ == "__main__":

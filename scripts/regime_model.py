@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+import script_io
+
 # CM1: Table 1, phi_c = 0.585 and mu(K) of Eq. 9 with alpha = 0.3 (names as in ModelParams / `rheodem model`).
 TABLE1 = {
     "phi_c": 0.585,
@@ -54,8 +56,7 @@ REQUIRED = ("phi", "gammadot_hat", "eta_hat")
 SCALARS = ("St", "N", "realisations", "steady_realisations")
 
 
-class InputError(Exception):
-    """A malformed input; the message names the file (and line)."""
+InputError = script_io.InputError
 
 
 def params_with(overrides=None):
@@ -184,12 +185,7 @@ def read_flow_curve(path):
         for h, cell in zip(header, row):
             if h not in data:
                 continue
-            cell = cell.strip()
-            try:
-                value = float(cell) if cell else math.nan
-            except ValueError:
-                raise InputError(f"{path}:{lineno}: column '{h}': not a number: {cell!r}")
-            data[h].append(value)
+            data[h].append(script_io.number_cell(path, lineno, h, cell))
     if not rows:
         raise InputError(f"{path}: no rows below the header")
     table = {h: np.array(v, dtype=float) for h, v in data.items()}
@@ -236,12 +232,7 @@ def subset(table, mask):
 
 def read_params_json(path):
     """The 'parameters' of a model_fit.json (numbers or {"value": ..}) over Table 1."""
-    import json
-    try:
-        with open(path) as f:
-            doc = json.load(f)
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise InputError(f"{path}: cannot read as JSON: {e}")
+    doc = script_io.load_json(path)
     params = doc.get("parameters") if isinstance(doc, dict) else None
     if not isinstance(params, dict):
         raise InputError(f"{path}: no \"parameters\" object")

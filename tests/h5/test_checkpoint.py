@@ -27,6 +27,8 @@ import time
 import h5py
 import numpy as np
 
+from common import ENV, command, fresh_work, report, run
+
 STEPS = 2600  # strain 0.58 at gammadot 0.1 and the automatic dt: one flip (at strain 0.5)
 FIRST = 1100  # the interrupted run's first leg, checkpointed every 400 steps
 SCENE = """
@@ -47,20 +49,6 @@ trajectory_every = 200
 checkpoint_every = 400
 pairs_every = 100
 """
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1")
-
-
-def command(rheodem, ranks, args):
-    return ["mpiexec", "-n", str(ranks), rheodem, "run"] + args if ranks > 1 else [rheodem, "run"] + args
-
-
-def run(rheodem, ranks, args, expect=0):
-    cmd = command(rheodem, ranks, args)
-    r = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
-    if expect is not None and r.returncode != expect:
-        sys.exit(f"expected exit {expect}, got {r.returncode}:\n{' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
-    return r
 
 
 def same_run_file(a, b, failures, what):
@@ -323,21 +311,16 @@ def check_errors(rheodem, scene, work, failures):
 
 def main():
     rheodem, work = sys.argv[1], sys.argv[2]
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
-    scene = os.path.join(work, "scene.toml")
-    open(scene, "w").write(SCENE % STEPS)
+    scene = fresh_work(work, SCENE % STEPS)
     failures = []
     rng = random.Random(7)
     for check in (check_same_ranks, check_other_ranks, check_sigterm, check_sigusr1_mpiexec, check_errors):
         check(rheodem, scene, work, failures)
     check_sigkill(rheodem, scene, work, failures, rng)
-    if failures:
-        print("FAILED:\n  " + "\n  ".join(failures))
-        sys.exit(1)
-    print("checkpoint/restart: same ranks (1, 2, 3 + metis), 1 -> 3 ranks deterministic, SIGTERM, SIGKILL x3, "
-          "SIGUSR1 via mpiexec, 6 damaged checkpoints, another run's and a damaged run.h5: all as expected")
+    return report(failures, "checkpoint/restart: same ranks (1, 2, 3 + metis), 1 -> 3 ranks deterministic, SIGTERM, "
+                  "SIGKILL x3, SIGUSR1 via mpiexec, 6 damaged checkpoints, another run's and a damaged run.h5: all as "
+                  "expected")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

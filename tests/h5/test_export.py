@@ -26,6 +26,8 @@ import xml.etree.ElementTree as ET
 import h5py
 import numpy as np
 
+from common import ENV, fresh_work, report, run_command
+
 SKIN = 0.1  # run.skin: positions may lie this far outside the primary cell between rebuilds
 SCENE = """
 [particles]
@@ -55,18 +57,9 @@ progress_seconds = 0
 [output]
 trajectory_every = 0
 """
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1")
 PER_FRAME = {"velocity": "velocity", "angular_velocity": "angular_velocity", "force": "force", "image": "image"}
 FIXED = {"diameter": "diameter", "id": "id", "species": "species"}
 COLUMNS = "id type diameter x y z vx vy vz wx wy wz".split()
-
-
-def run(cmd, what):
-    r = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
-    if r.returncode != 0:
-        sys.exit(f"{what} failed ({r.returncode}):\n{' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
-    return r
 
 
 # ---------------------------------------------------------------------------------------------------- XDMF
@@ -442,14 +435,10 @@ def check_errors(rheodem, work, run_h5, failures):
 
 def main():
     rheodem, work = sys.argv[1:3]
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
+    scene = fresh_work(work, SCENE)
     failures = []
-    scene = os.path.join(work, "scene.toml")
-    with open(scene, "w") as fh:
-        fh.write(SCENE)
     out = os.path.join(work, "run")
-    run(["mpiexec", "-n", "2", rheodem, "run", scene, "--out", out], "rheodem run (2 ranks)")
+    run_command(["mpiexec", "-n", "2", rheodem, "run", scene, "--out", out])
     run_h5, xdmf = os.path.join(out, "run.h5"), os.path.join(out, "run.xdmf")
     with h5py.File(run_h5, "r") as h:
         frames = h["particles/all/position/value"].shape[0]
@@ -469,12 +458,12 @@ def main():
 
     # 2. LAMMPS dump: all frames, then slices
     dump = os.path.join(work, "all.dump")
-    run([rheodem, "export", run_h5, "--lammps-dump", dump], "rheodem export")
+    run_command([rheodem, "export", run_h5, "--lammps-dump", dump])
     ours = check_dump(dump, run_h5, list(range(frames)), failures, "dump")
     for spec, want in (("1:-1:3", list(range(frames))[1:-1:3]), ("-1", [frames - 1]), ("::5", list(range(0, frames, 5))),
                        ("14:", list(range(14, frames)))):
         sliced = os.path.join(work, "slice.dump")
-        run([rheodem, "export", run_h5, "--lammps-dump", sliced, "--frames", spec], f"rheodem export --frames {spec}")
+        run_command([rheodem, "export", run_h5, "--lammps-dump", sliced, "--frames", spec])
         check_dump(sliced, run_h5, want, failures, f"dump --frames {spec}")
     if not os.path.exists(dump + ".tmp") and len(ours) == frames:
         with h5py.File(run_h5, "r") as h:
@@ -483,7 +472,7 @@ def main():
         failures.append("the dump is incomplete or its .tmp was left behind")
     # Under mpiexec: rank 0 exports, every rank exits with its code.
     par = os.path.join(work, "par.dump")
-    run(["mpiexec", "-n", "2", rheodem, "export", run_h5, "--lammps-dump", par], "rheodem export (2 ranks)")
+    run_command(["mpiexec", "-n", "2", rheodem, "export", run_h5, "--lammps-dump", par])
     if open(par).read() != open(dump).read():
         failures.append("the dump written under mpiexec -n 2 differs from the serial one")
     r = subprocess.run(["mpiexec", "-n", "2", rheodem, "export", run_h5, "--lammps-dump", par, "--frames", "x"],
@@ -495,17 +484,13 @@ def main():
     empty_scene = os.path.join(work, "no_frames.toml")
     with open(empty_scene, "w") as fh:
         fh.write(NO_FRAMES)
-    run([rheodem, "run", empty_scene, "--out", os.path.join(work, "no_frames")], "rheodem run (no frames)")
+    run_command([rheodem, "run", empty_scene, "--out", os.path.join(work, "no_frames")])
     if os.path.exists(os.path.join(work, "no_frames", "run.xdmf")):
         failures.append("a run without trajectory wrote run.xdmf")
     check_errors(rheodem, work, run_h5, failures)
 
-    if failures:
-        print("FAILED:\n  " + "\n  ".join(failures))
-        return 1
-    print(f"run.xdmf: {frames} frames of {n} particles, every reference and hyperslab checked; LAMMPS dump: every "
-          f"atom of every frame checked")
-    return 0
+    return report(failures, f"run.xdmf: {frames} frames of {n} particles, every reference and hyperslab checked; "
+                  "LAMMPS dump: every atom of every frame checked")
 
 
 if __name__ == "__main__":

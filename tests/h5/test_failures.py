@@ -24,6 +24,8 @@ import subprocess
 import sys
 import time
 
+from common import ENV, command, fresh_work, report
+
 SCENE = """
 [particles]
 count = 200
@@ -41,13 +43,7 @@ progress_seconds = 0
 [output]
 trajectory_every = %d
 """
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1")
 TIMEOUT = 60  # a healthy run of this scene takes ~1 s; a hang is what the timeout catches
-
-
-def command(rheodem, ranks, args):
-    return (["mpiexec", "-n", str(ranks), rheodem, "run"] if ranks > 1 else [rheodem, "run"]) + args
 
 
 def run(rheodem, ranks, args, env=None):
@@ -172,20 +168,14 @@ def results_kept(rheodem, work, scene, failures):
 
 def main():
     rheodem, work = sys.argv[1], sys.argv[2]
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
-    scene = os.path.join(work, "scene.toml")
-    with open(scene, "w") as f:
-        f.write(SCENE % (100, 20))
+    scene = fresh_work(work, SCENE % (100, 20))
     failures = []
     write_failures(rheodem, work, scene, failures)
     full_disk(rheodem, work, failures)
     results_kept(rheodem, work, scene, failures)
-    if failures:
-        print("test_failures: FAILED\n" + "\n".join(failures))
-        sys.exit(1)
-    print("test_failures: every failure ended every rank with one message; no result was lost")
+    return report(failures, "test_failures: every failure ended every rank with one message; no result was lost",
+                  title="test_failures: FAILED")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

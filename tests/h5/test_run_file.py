@@ -11,12 +11,12 @@ cadence, and the resolved scene names the dt that was used. Exit status 1 with a
 import csv
 import os
 import re
-import shutil
-import subprocess
 import sys
 
 import h5py
 import numpy as np
+
+import common
 
 RANKS = (1, 2, 3)
 STEPS, EVERY = 600, 150
@@ -43,13 +43,8 @@ pairs_every = %d
 
 
 def run(rheodem, scene, ranks, out):
-    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1")
-    # one override, so that parameters/scene is seen to list them
-    cmd = ["mpiexec", "-n", str(ranks), rheodem, "run", scene, "--out", out, "--set", "particles.seed=3"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    if r.returncode != 0:
-        sys.exit(f"rheodem failed on {ranks} ranks ({r.returncode}):\n{' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
+    # one override, so that parameters/scene is seen to list them; one rank under mpiexec too
+    common.run(rheodem, ranks, [scene, "--out", out, "--set", "particles.seed=3"], mpiexec_for_one=True)
 
 
 def schema_rows(doc):
@@ -157,11 +152,7 @@ def check_schema(f, rows, n, frames, records, failures, pair_frames=0, pair_rows
 
 def main():
     rheodem, doc, work = sys.argv[1:4]
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
-    scene = os.path.join(work, "scene.toml")
-    with open(scene, "w") as fh:
-        fh.write(SCENE)
+    scene = common.fresh_work(work, SCENE)
     failures = []
     files = {}
     for r in RANKS:
@@ -241,12 +232,8 @@ def main():
 
     for f in files.values():
         f.close()
-    if failures:
-        print("FAILED:\n  " + "\n  ".join(failures))
-        return 1
-    print(f"run.h5 on {RANKS} ranks: {frames} identical frames of {n} particles, {records} stress records, "
-          f"{len(rows)} schema rows checked")
-    return 0
+    return common.report(failures, f"run.h5 on {RANKS} ranks: {frames} identical frames of {n} particles, "
+                         f"{records} stress records, {len(rows)} schema rows checked")
 
 
 if __name__ == "__main__":

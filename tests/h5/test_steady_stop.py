@@ -18,10 +18,12 @@ Exit status 1 with a list of failures otherwise.
 import filecmp
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
+
+import common
+from common import ENV, fresh_work, report
 
 SCENE = """
 [particles]
@@ -46,16 +48,10 @@ deterministic = true
 trajectory_every = 0
 checkpoint_every = 2000
 """
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1")
 
 
 def run(rheodem, ranks, args, expect=0):
-    cmd = (["mpiexec", "-n", str(ranks), rheodem, "run"] if ranks > 1 else [rheodem, "run"]) + args
-    r = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=600)
-    if expect is not None and r.returncode != expect:
-        sys.exit(f"expected exit {expect}, got {r.returncode}:\n{' '.join(cmd)}\n{r.stdout}\n{r.stderr}")
-    return r
+    return common.run(rheodem, ranks, args, expect, timeout=600)
 
 
 def summary(directory):
@@ -149,11 +145,7 @@ def short_discard_warned(rheodem, work, failures):
 
 def main():
     rheodem, work = sys.argv[1], sys.argv[2]
-    shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(work)
-    scene = os.path.join(work, "scene.toml")
-    with open(scene, "w") as f:
-        f.write(SCENE)
+    scene = fresh_work(work, SCENE)
     failures = []
     reference = same_decision_on_every_rank_count(rheodem, work, scene, failures)
     restart_continues_the_decision(rheodem, work, scene, reference, failures)
@@ -161,13 +153,12 @@ def main():
     tighter_target_runs_longer(rheodem, work, scene, reference, failures)
     short_discard_warned(rheodem, work, failures)
     if failures:
-        print("test_steady_stop: FAILED\n" + "\n".join(failures))
-        sys.exit(1)
+        return report(failures, "", title="test_steady_stop: FAILED")
     s = summary(reference[0])
-    print(f"test_steady_stop: stopped at strain {s['strain']:.3g} (transient end "
-          f"{s['stopping']['transient_end_strain']:.3g}) on 1, 2 and 3 ranks and after a kill; unreachable targets "
-          "reported")
+    return report(failures, f"test_steady_stop: stopped at strain {s['strain']:.3g} (transient end "
+                  f"{s['stopping']['transient_end_strain']:.3g}) on 1, 2 and 3 ranks and after a kill; unreachable "
+                  "targets reported")
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -48,6 +48,7 @@ def main():
         return
     expected = ["bin/rheodem", "share/rheodem/scripts/plot_analysis.py", "share/rheodem/scripts/regime_model.py",
                 "share/rheodem/scripts/fit_model.py", "share/rheodem/scripts/plot_regimes.py",
+                "share/rheodem/scripts/script_io.py",
                 "share/rheodem/scenes/default.toml", "share/rheodem/scenes/physics-test.toml",
                 "share/doc/rheodem/README.md", "share/doc/rheodem/ARCHITECTURE.md",
                 "share/doc/rheodem/docs/model.md", "share/doc/rheodem/docs/analysis.md",
