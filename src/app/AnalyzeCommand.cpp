@@ -8,6 +8,10 @@
 #include <filesystem>
 #include <iostream>
 #include <numeric>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
 
 #include "analysis/MicrostructureStatistics.hpp"
 #include "analysis/Regime.hpp"

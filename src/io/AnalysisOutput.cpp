@@ -3,6 +3,8 @@
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <ostream>
+#include <string>
 
 #include "io/AtomicFile.hpp"
 #include "io/Hdf5.hpp"

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <numbers>
+#include <stdexcept>
+#include <string>
 
 namespace rheodem::io {
 
