@@ -21,7 +21,7 @@ find_package(MPI REQUIRED COMPONENTS CXX)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(CLI11 REQUIRED CONFIG)
 find_package(toml11 REQUIRED CONFIG)
-find_package(nlohmann_json 3 REQUIRED CONFIG)  # Debian nlohmann-json3-dev: reading summaries and manifests
+find_package(nlohmann_json 3 REQUIRED CONFIG)  # Debian nlohmann-json3-dev: summaries, manifests, parameter files
 set(HDF5_PREFER_PARALLEL ON)
 find_package(HDF5 REQUIRED COMPONENTS C)
 if(NOT HDF5_IS_PARALLEL)
@@ -65,6 +65,7 @@ add_library(rheodem_analysis STATIC
   src/analysis/BlockAverage.cpp
   src/analysis/Rheology.cpp
   src/analysis/Microstructure.cpp
+  src/analysis/MicrostructureStatistics.cpp
   src/analysis/ConstitutiveModel.cpp
   src/analysis/Regime.cpp
   src/analysis/Ensemble.cpp)
@@ -80,9 +81,10 @@ add_library(rheodem_io STATIC
   src/io/RunOutput.cpp
   src/io/Hdf5.cpp
   src/io/RunFile.cpp
+  src/io/RunFileReader.cpp
+  src/io/AnalysisOutput.cpp
   src/io/Checkpoint.cpp
   src/io/Xdmf.cpp
-  src/io/JsonReader.cpp
   src/io/ModelParamsFile.cpp
   src/io/Expression.cpp
   src/io/Sweep.cpp
@@ -96,7 +98,7 @@ add_library(rheodem::io ALIAS rheodem_io)
 add_executable(rheodem src/app/main.cpp src/app/RunCommand.cpp src/app/OutputDirectory.cpp src/app/ExportCommand.cpp
   src/app/AnalyzeCommand.cpp src/app/ModelCommand.cpp src/app/Process.cpp src/app/CampaignTask.cpp
   src/app/CampaignStatus.cpp src/app/CampaignRunner.cpp src/app/SlurmScript.cpp src/app/SweepCommand.cpp
-  src/app/CollectCommand.cpp src/app/BuildInfo.cpp)
+  src/app/CollectCommand.cpp src/app/BuildInfo.cpp src/app/SteadyStop.cpp)
 target_include_directories(rheodem PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem PRIVATE rheodem::io rheodem::comm rheodem::analysis CLI11::CLI11 nlohmann_json::nlohmann_json
                                       rheodem_warnings)
@@ -152,6 +154,7 @@ message(STATUS "rheodem ${PROJECT_VERSION}, git ${RHEODEM_GIT_COMMIT}")
 install(TARGETS rheodem RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(PROGRAMS scripts/plot_analysis.py scripts/regime_model.py scripts/fit_model.py scripts/plot_regimes.py
         DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scripts)
+install(FILES scripts/script_io.py DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scripts)  # imported by the scripts
 install(FILES scenes/default.toml scenes/physics-test.toml scenes/study.toml scenes/study-microstructure.toml
         DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scenes)
 install(FILES README.md ARCHITECTURE.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
