@@ -7,7 +7,8 @@
      (tests/analysis/test_plot_analysis.py's checks), each listed with what it shows, nothing skipped, no
      temporary file left; without --fit, fig2a differs (no refit lines);
   2. A12 and xi only in analysis.json files under --analysis-dir (two realisations of some state points): fig5 and
-     fig6 drawn from them, the files counted;
+     fig6 drawn from them, the files counted; with a radial.csv beside each, fig9 shows one point per regime
+     (without --analysis-dir it is the one figure skipped);
   3. missing columns: without sigma_xy_fluid, A12, xi the Fig. 3, 5 and 6 figures are skipped with a note naming
      each, the rest drawn; without sigma_xy, eta_s and mu the figures that need them are skipped;
   4. malformed input (no phi column, text in a number column, a broken --fit file, a broken analysis.json):
@@ -36,6 +37,7 @@ FIGURES = ("fig2a_stress_vs_rate.png", "fig2b_viscosity_vs_stokes.png", "fig3a_f
            "fig3b_fluid_share_vs_rate_below.png", "fig3c_fluid_share_vs_rate_above.png", "fig5_fabric.png",
            "fig6_correlation_length.png", "fig7_pressure_divergence.png", "fig8_stress_ratio.png")
 SHARE_FIGURES = FIGURES[2:5]
+RADIAL_FIGURE = "fig9_radial_by_regime.png"  # drawn from the radial.csv files beside analysis.json only
 MICRO_COLUMNS = ("A12_contact", "A12_contact_err", "A12_lubrication", "A12_lubrication_err", "xi", "xi_err")
 
 failures = []
@@ -85,8 +87,9 @@ def case_full(table, fit_json):
     out = os.path.join(WORK, "full")
     r = plot(table, out, "--fit", fit_json)
     check_figures(r, out, FIGURES, "full")
-    if "skipped" in r.stdout:
-        fail(f"full: a figure was skipped:\n{r.stdout}")
+    skipped = re.findall(r"note: skipped (\S+):", r.stdout)
+    if skipped != [RADIAL_FIGURE]:
+        fail(f"full: only {RADIAL_FIGURE} (no --analysis-dir) may be skipped, not {skipped}:\n{r.stdout}")
     inset = written(r.stdout, "fig2b_viscosity_vs_stokes.png") or ""
     if "phi = 0.47" not in inset:
         fail(f"full: Fig. 2b's inset should be at phi = 0.47: {inset!r}")
@@ -118,12 +121,21 @@ def case_analysis_dir(table):
                        "fabric": {"contact": {"A12": {"mean": a12c + 0.002 * realisation, "stderr": 0.003}},
                                   "lubrication": {"A12": {"mean": a12l, "stderr": 0.003}}},
                        "correlation": {"xi": {"mean": xi * (1 + 0.02 * realisation), "stderr": 0.05}}}
+                doc["regime"] = {"name": "quasistatic" if phi > 0.585 else "viscous" if rate < 1e-3 else "inertial"}
                 with open(os.path.join(d, "analysis.json"), "w") as f:
                     json.dump(doc, f)
+                theta = (np.arange(72) + 0.5) * 2 * np.pi / 72
+                with open(os.path.join(d, "radial.csv"), "w") as f:
+                    f.write("theta,contact_force,lubrication_force,relative_velocity\n")
+                    for t in theta:
+                        f.write(f"{t},{1 - 0.5 * np.sin(2 * t)},{1 + 0.3 * np.sin(2 * t)},{1 - 0.2 * np.sin(2 * t)}\n")
                 count += 1
     out = os.path.join(WORK, "analysis-dir")
     r = plot(stripped, out, "--analysis-dir", runs)
-    check_figures(r, out, FIGURES, "--analysis-dir")
+    check_figures(r, out, FIGURES + (RADIAL_FIGURE,), "--analysis-dir")
+    radial = written(r.stdout, RADIAL_FIGURE) or ""
+    if not all(f"{g} (phi = " in radial for g in ("viscous", "inertial", "quasistatic")):
+        fail(f"--analysis-dir: {RADIAL_FIGURE} should show one point of each of the three regimes: {radial!r}")
     if f"{count} analysis.json file(s) read" not in r.stdout:
         fail(f"--analysis-dir: the {count} files read should be reported:\n{r.stdout}")
     fab = written(r.stdout, "fig5_fabric.png") or ""
