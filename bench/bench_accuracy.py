@@ -44,7 +44,13 @@ def run(exe, sets, out):
         cmd += ["--set", s]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode == 3:
-        return None  # unstable
+        # unstable: during the steps, or at the end by its energy balance (docs/model.md M15)
+        summary = os.path.join(out, "summary.json")
+        if os.path.exists(summary) and "energy balance" in r.stderr:
+            with open(summary) as f:
+                print(f"  (dt {sets[-1]}: stopped by its energy balance, residual "
+                      f"{json.load(f)['energy_balance']['residual']:.3g})")
+        return None
     if r.returncode != 0:
         sys.exit(f"rheodem failed ({r.returncode}): {' '.join(cmd)}\n{r.stderr}")
     with open(os.path.join(out, "summary.json")) as f:
@@ -66,16 +72,17 @@ def main():
         probe = run(args.rheodem, base + ["run.strain=1e-4", "run.discard_strain=0"], os.path.join(work, "probe"))
         dt_auto = probe["dt"]
         print(f"\n# {case}: {' '.join(base)}; dt_auto = {dt_auto:.4g} ({probe['time_step']['limited_by']} limit)")
-        print("| dt / dt_auto | dt | stable | wall s | sigma_xy | dev (stderr) | pressure | dev (stderr) |")
-        print("|---|---|---|---|---|---|---|---|")
+        print("| dt / dt_auto | dt | stable | wall s | sigma_xy | dev (stderr) | pressure | dev (stderr) | "
+              "energy residual |")
+        print("|---|---|---|---|---|---|---|---|---|")
         ref = None
         for f in sorted(map(float, args.factors.split(","))):
             s = run(args.rheodem, base + [f"run.dt={f * dt_auto!r}"], os.path.join(work, f"{case}-{f}"))
             if s is not None and "sigma_xy" not in s:
-                print(f"| {f:g} | {f * dt_auto:.4g} | yes | {s['wall_seconds']:.1f} | too few samples | | | |")
+                print(f"| {f:g} | {f * dt_auto:.4g} | yes | {s['wall_seconds']:.1f} | too few samples | | | | |")
                 continue
             if s is None:
-                print(f"| {f:g} | {f * dt_auto:.4g} | no | | | | | |", flush=True)
+                print(f"| {f:g} | {f * dt_auto:.4g} | no | | | | | | |", flush=True)
                 results.append({"case": case, "factor": f, "dt": f * dt_auto, "stable": False})
                 continue
             sxy, p = s["sigma_xy"], s["pressure"]
@@ -87,11 +94,12 @@ def main():
 
             d_s, d_p = dev(sxy, ref["sigma_xy"]), dev(p, ref["pressure"])
             print(f"| {f:g} | {f * dt_auto:.4g} | yes | {s['wall_seconds']:.1f} | {sxy['mean']:.4g} +- "
-                  f"{sxy['stderr']:.2g} | {d_s:+.1f} | {p['mean']:.4g} +- {p['stderr']:.2g} | {d_p:+.1f} |",
-                  flush=True)
+                  f"{sxy['stderr']:.2g} | {d_s:+.1f} | {p['mean']:.4g} +- {p['stderr']:.2g} | {d_p:+.1f} | "
+                  f"{s['energy_balance']['residual']:.2g} |", flush=True)
             results.append({"case": case, "factor": f, "dt": f * dt_auto, "stable": True,
                             "wall_seconds": s["wall_seconds"], "sigma_xy": sxy, "pressure": p,
-                            "dev_sigma_xy": d_s, "dev_pressure": d_p})
+                            "dev_sigma_xy": d_s, "dev_pressure": d_p,
+                            "energy_residual": s["energy_balance"]["residual"]})
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=1)

@@ -7,6 +7,7 @@ add_executable(rheodem_unit_tests
   test_box.cpp
   test_packing.cpp
   test_pair_laws.cpp
+  test_energy.cpp
   test_neighbor_list.cpp
   test_engine.cpp
   test_scene.cpp
@@ -112,6 +113,13 @@ add_test(NAME "h5: runs that stop when steady and accurate, on 1-3 ranks and acr
                  ${CMAKE_CURRENT_BINARY_DIR}/work/h5-steady-stop)
 set_tests_properties("h5: runs that stop when steady and accurate, on 1-3 ranks and across a restart"
                      PROPERTIES LABELS "h5;mpi" PROCESSORS 3 ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
+# The energy balance (docs/model.md M15): a healthy run's residual is small and reported everywhere; the 4x-step
+# viscous case of bench/bench_accuracy.py ends with exit 3.
+add_test(NAME "h5: energy balance residual of a healthy run, the 4x-step viscous run stopped"
+         COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/h5/test_energy_balance.py $<TARGET_FILE:rheodem>
+                 ${CMAKE_CURRENT_BINARY_DIR}/work/h5-energy-balance)
+set_tests_properties("h5: energy balance residual of a healthy run, the 4x-step viscous run stopped"
+                     PROPERTIES LABELS "h5;physics" ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 300)
 # `rheodem model` (docs/model.md CM1-CM8): value lists and ranges, --table, --params (TOML, JSON) and flag
 # overrides, the CSV columns of CM8, agreement with scripts/regime_model.py, bad input (exit 2, one message).
 add_test(NAME "analysis: rheodem model lists, ranges, tables, parameter files and bad input"

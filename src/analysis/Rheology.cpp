@@ -20,15 +20,41 @@ std::optional<MeanError> defined_or_absent(MeanError m) {
 
 }  // namespace
 
+EnergyBalance energy_balance(std::span<const core::StressSample> window) {
+  EnergyBalance b;
+  b.residual = std::numeric_limits<double>::quiet_NaN();
+  if (window.empty()) return b;
+  for (const auto& sample : window) {
+    const core::EnergySample& e = sample.energy;
+    b.power_in += e.power_in;
+    b.dissipation_lubrication_normal += e.dissipation_lubrication_normal;
+    b.dissipation_lubrication_tangential += e.dissipation_lubrication_tangential;
+    b.dissipation_sliding += e.dissipation_sliding;
+  }
+  const double n = static_cast<double>(window.size());
+  b.power_in /= n;
+  b.dissipation_lubrication_normal /= n;
+  b.dissipation_lubrication_tangential /= n;
+  b.dissipation_sliding /= n;
+  b.dissipation = b.dissipation_lubrication_normal + b.dissipation_lubrication_tangential + b.dissipation_sliding;
+  const double span = window.back().time - window.front().time;
+  if (span > 0.0) b.energy_rate = (window.back().energy.energy() - window.front().energy.energy()) / span;
+  if (span > 0.0 && b.power_in > 0.0) b.residual = (b.power_in - b.dissipation - b.energy_rate) / b.power_in;
+  return b;
+}
+
 SteadyState steady_state(const std::vector<core::StressSample>& samples, double gammadot, double eta,
                          std::size_t n_particles, double discard_strain, std::int64_t discard_steps) {
   enum Series { Sxy, P, SxyC, SxyF, SxyK, PC, PF, PK, N1, N2, Zc, Zl, kCount };
   std::vector<std::vector<double>> s(kCount);
   SteadyState out;
   bool first = true;
-  for (const auto& sample : samples) {
+  std::size_t first_index = 0;
+  for (std::size_t k = 0; k < samples.size(); ++k) {
+    const core::StressSample& sample = samples[k];
     if (sample.strain < discard_strain || sample.step <= discard_steps) continue;
     if (first) {
+      first_index = k;
       out.from_strain = sample.strain;
       out.from_step = sample.step;
       first = false;
@@ -66,6 +92,8 @@ SteadyState steady_state(const std::vector<core::StressSample>& samples, double 
   out.n2 = block_average(s[N2]);
   out.contacts_per_particle = block_average(s[Zc]);
   out.lubricated_per_particle = block_average(s[Zl]);
+  // The averaged samples are the last ones (strain and step grow along the series).
+  out.energy = energy_balance(std::span<const core::StressSample>(samples).subspan(first_index));
 
   // Derived ratios use the larger of the σ_xy and P block lengths.
   const std::size_t block = std::max(out.sigma_xy.block, out.pressure.block);

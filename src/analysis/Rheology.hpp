@@ -7,6 +7,7 @@
 #pragma once
 
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -14,6 +15,24 @@
 #include "core/Simulation.hpp"
 
 namespace rheodem::analysis {
+
+/// The energy balance of the averaged samples (docs/model.md §M15): mean power in, mean dissipation by term, the
+/// rate of change of the stored energy over the window and the relative residual
+///     ε = (⟨P_in⟩ − ⟨D⟩ − ΔE/Δt) / ⟨P_in⟩,
+/// NaN when there is no power in (no shear) or fewer than 2 samples span a time.
+struct EnergyBalance {
+  double power_in = 0.0;
+  double dissipation = 0.0;  ///< the sum of the three below
+  double dissipation_lubrication_normal = 0.0, dissipation_lubrication_tangential = 0.0, dissipation_sliding = 0.0;
+  double energy_rate = 0.0;  ///< (E_last − E_first) / (t_last − t_first)
+  double residual = 0.0;
+};
+
+/// A residual of more than this (in magnitude) warns: the run conserves energy worse than every healthy run measured
+/// (docs/accuracy.md, "Energy balance").
+inline constexpr double kEnergyResidualWarn = 0.1;
+/// A residual of more than this stops the run as unstable (exit 3).
+inline constexpr double kEnergyResidualStop = 0.5;
 
 struct SteadyState {
   std::size_t samples = 0;   ///< samples averaged
@@ -27,6 +46,7 @@ struct SteadyState {
   MeanError contacts_per_particle, lubricated_per_particle;
   std::optional<MeanError> eta_s;         ///< absent without fluid
   std::optional<MeanError> mu, i_v, i_i;  ///< absent without shear (or, for I_V, without fluid)
+  EnergyBalance energy;
   // A ratio the samples leave undefined (I_I at a mean pressure <= 0) is absent too; one whose block means are
   // undefined in some blocks has error +inf (Rheology.cpp), never NaN.
 };
@@ -35,6 +55,9 @@ struct SteadyState {
 /// than 2 samples remain (the message says to run longer or sample more often).
 SteadyState steady_state(const std::vector<core::StressSample>& samples, double gammadot, double eta,
                          std::size_t n_particles, double discard_strain, std::int64_t discard_steps);
+
+/// The energy balance over the samples [first, last] (inclusive), docs/model.md §M15.
+EnergyBalance energy_balance(std::span<const core::StressSample> window);
 
 /// Pressure of a stress tensor, P = −tr(σ)/3.
 inline double pressure_of(const core::Tensor3& s) {

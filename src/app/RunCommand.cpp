@@ -246,6 +246,41 @@ void print_stopping(const io::StoppingReport& s, double strain) {
   std::fflush(stdout);
 }
 
+/// The run's energy balance (docs/model.md §M15) over its averaged samples (all of them without a steady state)
+/// and its verdict against the thresholds measured in docs/accuracy.md.
+void assess_energy_balance(io::RunReport& report, const std::vector<core::StressSample>& samples) {
+  report.energy = report.steady ? report.steady->energy : analysis::energy_balance(samples);
+  const double residual = std::abs(report.energy.residual);
+  report.energy_verdict = !std::isfinite(residual)                   ? "undefined"
+                          : residual > analysis::kEnergyResidualStop ? "unstable"
+                          : residual > analysis::kEnergyResidualWarn ? "warning"
+                                                                     : "ok";
+}
+
+/// The console's line on the energy balance; the error that ends an "unstable" run (exit 3), after its outputs.
+void print_energy_balance(const io::RunReport& report) {
+  const analysis::EnergyBalance& e = report.energy;
+  std::printf(
+      "rheodem: energy balance residual %.3g (power in %.6g, dissipation %.6g, dE/dt %.3g; docs/model.md M15)\n",
+      e.residual, e.power_in, e.dissipation, e.energy_rate);
+  std::fflush(stdout);
+  if (report.energy_verdict == "warning")
+    std::cerr << "rheodem: warning: the energy balance is off by " << 100.0 * e.residual << "% (more than "
+              << 100.0 * analysis::kEnergyResidualWarn << "%): the time step dt = " << report.dt
+              << " is likely too large for the results to be accurate; compare a run at half the step" << std::endl;
+}
+
+std::string energy_instability(const io::RunReport& report) {
+  std::ostringstream msg;
+  msg << "unstable: the energy balance residual is " << report.energy.residual << " (power in "
+      << report.energy.power_in << ", dissipation " << report.energy.dissipation << ", dE/dt "
+      << report.energy.energy_rate << "), beyond " << analysis::kEnergyResidualStop
+      << ": the integration does not conserve energy and its stresses are wrong (docs/accuracy.md); the time step "
+      << "dt = " << report.dt << " is likely too large (lower run.dt or leave it automatic); the run's outputs are "
+      << "written but must not be used";
+  return msg.str();
+}
+
 /// The directory a run writes to: --out, else the checkpoint's directory for a continued run, else
 /// runs/<scene name>.
 std::string output_directory_of(const RunOptions& options) {
@@ -628,8 +663,12 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   } catch (const std::runtime_error& e) {
     report.steady_error = e.what();
   }
+  assess_energy_balance(report, sim.samples());
+  report.lubrication_damping_dt = sim.max_lubrication_damping_dt();
+  report.lubrication_damping_lower_dt = sim.max_lubrication_damping_lower_dt();
 
   run_file.write_observables(sim.samples());
+  run_file.write_energy_residual(report.energy.residual);
   run_file.flush();
   const auto final_state = comm::gather_particles(mpi.comm(), sim.owned_state());
   if (root) {
@@ -674,10 +713,19 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
       std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
     }
     print_stopping(report.stopping, report.strain);
+    print_energy_balance(report);
     std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 ("
               << run_file.frames() << " frames), checkpoint.h5" << std::endl;
   }
   if (root) remove_stale_outputs(out_dir);
+  if (report.energy_verdict == "unstable") {
+    // Every state of the run passed the per-step checks; the last good one is written as after any instability.
+    const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
+    if (root)
+      write_state(path("last_good_state.csv"), good, sim.last_good_box(),
+                  "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+    throw core::InstabilityError(energy_instability(report), root);
+  }
   return 0;
 }
 

@@ -91,7 +91,14 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
           worst_i = static_cast<std::uint32_t>(i);
           worst_j = j;
         }
-        if constexpr (Tally) ++local.contacts;
+        if constexpr (Tally) {
+          ++local.contacts;
+          local.energy.elastic_normal += 0.5 * contact.kn * h * h;
+          if constexpr (Friction) {
+            local.energy.elastic_tangential += 0.5 * contact.kt * norm2(ut[k]);
+            if (history_dt > 0.0) local.energy.sliding += norm(c.tangential) * c.slip / history_dt;
+          }
+        }
       } else {
         if constexpr (Friction) ut[k] = Vec3{};
         if constexpr (Tally) ++local.lubricated;
@@ -100,7 +107,14 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
       if constexpr (Lubrication) {
         const LubricationForce l = lubrication_force<TangentialLubrication>(g, v_ij, v_surface, fluid);
         f_fluid = l.normal + l.tangential;
-        if constexpr (TangentialLubrication) ft_total += l.tangential;
+        if constexpr (TangentialLubrication) {
+          if (lubrication_torques(fluid)) ft_total += l.tangential;
+        }
+        if constexpr (Tally) {
+          local.energy.lubrication_normal -= dot(l.normal, v_ij);
+          if constexpr (TangentialLubrication)
+            local.energy.lubrication_tangential -= dot(l.tangential, lubrication_torques(fluid) ? v_surface : v_ij);
+        }
       }
       const Vec3 f_pair = f_contact + f_fluid;
       const Vec3 arm = (Friction || TangentialLubrication) ? cross(-g.n, ft_total) : Vec3{};  // τ = r (−n) × F^t
@@ -135,6 +149,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
     tally->fluid += local.fluid;
     tally->contacts += local.contacts;
     tally->lubricated += local.lubricated;
+    tally->energy += local.energy;
   }
 }
 

@@ -32,10 +32,29 @@ struct PairRecord {
   Vec3 tangential_displacement;  ///< u^t after this step (zero out of contact)
 };
 
-/// Σ_pairs r_ij ⊗ F_ij by source, not yet divided by −V, and network sizes.
+/// The pair terms of the energy balance (docs/model.md §M15) at one sampling step: dissipation rates (each ≥ 0) and
+/// the elastic energy stored in the contacts.
+struct PairEnergy {
+  double lubrication_normal = 0.0;      ///< Σ −F^{l,n}·(v_i − v_j)
+  double lubrication_tangential = 0.0;  ///< Σ −F^{l,t}·v_t (v_t the velocity the force acts on, §M6)
+  double sliding = 0.0;                 ///< Σ μ_p |F^n| × slip / dt over sliding contacts
+  double elastic_normal = 0.0;          ///< Σ ½ k_n δ²
+  double elastic_tangential = 0.0;      ///< Σ ½ k_t |u^t|²
+  PairEnergy& operator+=(const PairEnergy& o) {
+    lubrication_normal += o.lubrication_normal;
+    lubrication_tangential += o.lubrication_tangential;
+    sliding += o.sliding;
+    elastic_normal += o.elastic_normal;
+    elastic_tangential += o.elastic_tangential;
+    return *this;
+  }
+};
+
+/// Σ_pairs r_ij ⊗ F_ij by source, not yet divided by −V, network sizes and the energy terms.
 struct PairTally {
   Tensor3 contact;
   Tensor3 fluid;
+  PairEnergy energy;
   std::int64_t contacts = 0;    ///< pairs with h < 0
   std::int64_t lubricated = 0;  ///< pairs with 0 ≤ h < h_out d_ij
   /// When set (on pair-record steps), every interacting pair is appended here.

@@ -41,6 +41,7 @@ struct ContactForce {
   Vec3 normal;      ///< k_n δ n
   Vec3 tangential;  ///< −k_t u^t after the Coulomb cap
   bool sliding = false;
+  double slip = 0.0;  ///< on sliding, |u^t| before the cap minus after: the step's slip (its work, §M15)
 };
 
 /// Eq. 2 (docs/model.md §M5) for an overlapping pair (g.h < 0). `ut` is the pair's elastic tangential displacement,
@@ -65,7 +66,9 @@ inline ContactForce contact_force(const PairGeometry& g, const Vec3& v_surface, 
     const double ft2 = norm2(c.tangential);
     const double cap = p.mu_p * fn_mag;
     if (ft2 > cap * cap) {
-      c.tangential *= cap / std::sqrt(ft2);
+      const double ft = std::sqrt(ft2);
+      c.slip = (ft - cap) / p.kt;
+      c.tangential *= cap / ft;
       ut = (-1.0 / p.kt) * c.tangential;
       c.sliding = true;
     }
@@ -82,7 +85,13 @@ struct LubricationForce {
 /// h_inner d_ij:
 ///   F^{l,n} = −(3π η d_ij² / 2h) ((v_i − v_j)·n) n
 ///   F^{l,t} = −(4π η d_ij / 5) (1 + d_ij/(d_i+d_j) + ((d_i−d_j)/(d_i+d_j))²) ln(d_ij / h) (I − nn)·v_t
-/// where v_t is the relative surface velocity (p.surface_velocity) or the translational v_i − v_j.
+/// where v_t is the relative surface velocity (p.surface_velocity) or the translational v_i − v_j. Only the first
+/// form carries torques (lubrication_torques): the second, with the torques, would do work −F^{l,t}·v_s that can be
+/// positive (it injects energy, docs/model.md §M6, §M15), so it acts on the centres alone.
+inline bool lubrication_torques(const LubricationParams& p) {
+  return p.surface_velocity;
+}
+
 template <bool Tangential>
 inline LubricationForce lubrication_force(const PairGeometry& g, const Vec3& v_ij, const Vec3& v_surface,
                                           const LubricationParams& p) {
@@ -98,6 +107,22 @@ inline LubricationForce lubrication_force(const PairGeometry& g, const Vec3& v_i
     l.tangential = -coeff * tangential_part(p.surface_velocity ? v_surface : v_ij, g.n);
   }
   return l;
+}
+
+/// The damping coefficient a lubricated pair adds to the resistance of each of its spheres, for the step bound of
+/// docs/model.md §M8: the normal 3π η d_ij² / (2h) plus 3.5 times the tangential one of Eq. 1 (with the rotations
+/// the tangential mode of two equal spheres, I = m d²/10, damps 3.5 times faster than its translation alone), both
+/// at the clamped gap. Zero beyond the outer cut-off.
+inline double lubrication_damping(const PairGeometry& g, const LubricationParams& p) {
+  if (g.h >= p.h_outer * g.d_ij) return 0.0;
+  const double h = std::max(g.h, p.h_inner * g.d_ij);
+  double c = 1.5 * std::numbers::pi * p.eta * g.d_ij * g.d_ij / h;
+  if (p.tangential) {
+    const double sum_d = 2.0 * (g.ri + g.rj);
+    const double diff = 2.0 * (g.ri - g.rj) / sum_d;
+    c += 3.5 * 0.8 * std::numbers::pi * p.eta * g.d_ij * (1.0 + g.d_ij / sum_d + diff * diff) * std::log(g.d_ij / h);
+  }
+  return c;
 }
 
 }  // namespace rheodem::core

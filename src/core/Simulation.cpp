@@ -5,11 +5,16 @@
 #include <limits>
 #include <sstream>
 
+#include "core/PairLaws.hpp"
+
 namespace rheodem::core {
 
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// The explicit update of a damper of rate λ diverges for λ dt > 2 (docs/model.md §M8).
+constexpr double kLubricationDampingLimit = 2.0;
 
 // Share of the interior rows computed while the forward exchange is in flight; the rest hides the reverse one.
 constexpr double kForwardShare = 0.4;
@@ -171,6 +176,84 @@ void Simulation::rebuild() {
   }
   build_plans();
   ++rebuilds_;
+  check_lubrication_damping();
+}
+
+namespace {
+
+/// Largest eigenvalue of the symmetric 3×3 matrix with diagonal d and off-diagonal (xy, xz, yz) o (Smith 1961).
+double largest_eigenvalue(const Vec3& d, const Vec3& o) {
+  const double q = (d.x + d.y + d.z) / 3.0;
+  const double p1 = o.x * o.x + o.y * o.y + o.z * o.z;
+  const double p2 = (d.x - q) * (d.x - q) + (d.y - q) * (d.y - q) + (d.z - q) * (d.z - q) + 2.0 * p1;
+  if (p2 <= 0.0) return q;
+  const double p = std::sqrt(p2 / 6.0);
+  const double bx = (d.x - q) / p, by = (d.y - q) / p, bz = (d.z - q) / p;
+  const double ox = o.x / p, oy = o.y / p, oz = o.z / p;
+  const double det = bx * (by * bz - oz * oz) - ox * (ox * bz - oz * oy) + oy * (ox * oz - by * oy);
+  const double phi = std::acos(std::clamp(0.5 * det, -1.0, 1.0)) / 3.0;
+  return q + 2.0 * p * std::cos(phi);
+}
+
+}  // namespace
+
+void Simulation::check_lubrication_damping() {
+  // Explicit damping diverges when λ dt > 2, λ the largest eigenvalue of M⁻¹C, C the lubrication resistance
+  // (docs/model.md §M8, Eqs. M8.1-M8.2). Bounds, from each sphere's block A_i = Σ_j c_ij n nᵀ:
+  //   upper (Gershgorin, the row sums):   λ ≤ max_i 2 tr(A_i) / m_i
+  //   lower (Rayleigh quotients of one sphere alone, and of one pair's relative motion):
+  //                                       λ ≥ max(max_i λ_max(A_i) / m_i, max_pairs c_ij (1/m_i + 1/m_j))
+  // A lower bound above 2/dt is certain divergence and stops the run; the upper one is reported. A_i travels through
+  // the force (diagonal) and torque (off-diagonal) slots and the reverse exchange, since a pair is listed on one rank
+  // only; forces are zeroed and recomputed right after every rebuild.
+  if (!params_.fluid.enabled()) return;
+  std::fill(store_.force.begin(), store_.force.end(), Vec3{});
+  std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
+  double worst_pair = 0.0;
+  for (std::size_t i = 0; i < list_.rows(); ++i) {
+    for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
+      const std::uint32_t j = list_.neighbor(k);
+      const PairGeometry g = make_geometry(store_.x[i] - store_.x[j], store_.radius[i], store_.radius[j]);
+      const double c = lubrication_damping(g, params_.fluid);
+      if (c == 0.0) continue;
+      const Vec3 diagonal = c * Vec3{g.n.x * g.n.x, g.n.y * g.n.y, g.n.z * g.n.z};
+      const Vec3 off = c * Vec3{g.n.x * g.n.y, g.n.x * g.n.z, g.n.y * g.n.z};
+      store_.force[i] += diagonal;
+      store_.force[j] += diagonal;
+      store_.torque[i] += off;
+      store_.torque[j] += off;
+      worst_pair = std::max(worst_pair, c * (store_.inv_mass[i] + store_.inv_mass[j]));
+    }
+  }
+  exchange_.reverse(store_);
+  double bounds[2] = {worst_pair, 0.0};  // lower, upper (× dt below)
+  std::size_t worst_i = 0;
+  double worst_single = 0.0;
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) {
+    const Vec3& d = store_.force[i];
+    const double single = largest_eigenvalue(d, store_.torque[i]) * store_.inv_mass[i];
+    if (single > worst_single) {
+      worst_single = single;
+      worst_i = i;
+    }
+    bounds[1] = std::max(bounds[1], 2.0 * (d.x + d.y + d.z) * store_.inv_mass[i]);
+  }
+  bounds[0] = std::max(bounds[0], worst_single);
+  const double local_lower = bounds[0] * params_.dt;
+  exchange_.max_all(bounds);
+  const double lower = bounds[0] * params_.dt, upper = bounds[1] * params_.dt;
+  max_lubrication_damping_dt_ = std::max(max_lubrication_damping_dt_, upper);
+  max_lubrication_damping_lower_dt_ = std::max(max_lubrication_damping_lower_dt_, lower);
+  if (!(lower > kLubricationDampingLimit)) return;
+  const bool here = local_lower == lower;
+  std::ostringstream msg;
+  msg << "unstable at step " << step_ << ": ";
+  if (here && worst_single * params_.dt == lower) msg << "particle " << store_.id[worst_i] << " ";
+  msg << "has a lubrication damping mode of rate at least lambda = " << bounds[0]
+      << " (docs/model.md M8), lambda dt = " << lower << " > " << kLubricationDampingLimit
+      << ": the explicit update of the lubrication forces diverges; "
+      << "lower run.dt below " << kLubricationDampingLimit / bounds[0] << " or leave it automatic";
+  throw InstabilityError(msg.str(), here);
 }
 
 void Simulation::build_plans() {
@@ -492,18 +575,27 @@ void Simulation::step() {
 }
 
 void Simulation::sample() {
-  // σ^V = −(1/V) Σ m v'v' with v' = v − u(y); pair parts −(1/V) Σ r ⊗ F (Eq. 3, tension positive).
+  // σ^V = −(1/V) Σ m v'v' with v' = v − u(y); pair parts −(1/V) Σ r ⊗ F (Eq. 3, tension positive). The kinetic
+  // energies of the balance (§M15) use the same peculiar velocities.
   Tensor3 kinetic;
+  double kinetic_energy[2] = {0.0, 0.0};  // translational (peculiar), rotational
   for (std::size_t i = 0; i < store_.n_owned(); ++i) {
     const Vec3 vp = store_.v[i] - box_.streaming_velocity(store_.x[i].y);
     kinetic.add_outer((1.0 / store_.inv_mass[i]) * vp, vp);
+    kinetic_energy[0] += 0.5 * norm2(vp) / store_.inv_mass[i];
+    kinetic_energy[1] += 0.5 * norm2(store_.omega[i]) / store_.inv_inertia[i];
   }
-  double buffer[29];
+  const PairEnergy& pair = tally_.energy;
+  double buffer[36];
   std::copy(tally_.contact.t.begin(), tally_.contact.t.end(), buffer);
   std::copy(tally_.fluid.t.begin(), tally_.fluid.t.end(), buffer + 9);
   std::copy(kinetic.t.begin(), kinetic.t.end(), buffer + 18);
   buffer[27] = static_cast<double>(tally_.contacts);
   buffer[28] = static_cast<double>(tally_.lubricated);
+  const double energy_terms[7] = {pair.lubrication_normal, pair.lubrication_tangential, pair.sliding,
+                                  kinetic_energy[0],       kinetic_energy[1],           pair.elastic_normal,
+                                  pair.elastic_tangential};
+  std::copy(std::begin(energy_terms), std::end(energy_terms), buffer + 29);
   exchange_.sum_all(buffer);
 
   StressSample s;
@@ -518,7 +610,22 @@ void Simulation::sample() {
   }
   s.contacts = static_cast<std::int64_t>(buffer[27]);
   s.lubricated = static_cast<std::int64_t>(buffer[28]);
+  EnergySample& e = s.energy;
+  e.dissipation_lubrication_normal = buffer[29];
+  e.dissipation_lubrication_tangential = buffer[30];
+  e.dissipation_sliding = buffer[31];
+  e.kinetic_translational = buffer[32];
+  e.kinetic_rotational = buffer[33];
+  e.elastic_normal = buffer[34];
+  e.elastic_tangential = buffer[35];
+  e.power_in = boundary_power(s.total());
   samples_.push_back(s);
+}
+
+double Simulation::boundary_power(const Tensor3& total_stress) const {
+  // The work of the Lees–Edwards boundary per unit time, γ̇ V σ_yx (docs/model.md §M15, Eq. M15.1): σ_yx, not σ_xy,
+  // because the pair virial Σ r ⊗ F is not symmetric with tangential forces and the balance takes r_y F_x.
+  return box_.shear_rate() * box_.volume() * total_stress(1, 0);
 }
 
 std::vector<ParticleState> Simulation::owned_state() const {

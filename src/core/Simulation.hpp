@@ -30,13 +30,28 @@
 
 namespace rheodem::core {
 
-/// Stress (Eq. 3) by source at one sampling step, already reduced over ranks and divided by −V.
+/// The terms of the energy balance (docs/model.md §M15) at one sampling step, summed over all ranks: the power the
+/// Lees–Edwards boundary puts in, the dissipation rates and the energies whose change makes up the difference.
+struct EnergySample {
+  double power_in = 0.0;  ///< γ̇ V σ_yx, σ the total stress (kinetic part with peculiar velocities)
+  double dissipation_lubrication_normal = 0.0, dissipation_lubrication_tangential = 0.0, dissipation_sliding = 0.0;
+  double kinetic_translational = 0.0;  ///< Σ ½ m |v − u(y)|²
+  double kinetic_rotational = 0.0;     ///< Σ ½ I |ω|²
+  double elastic_normal = 0.0, elastic_tangential = 0.0;
+  double dissipation() const {
+    return dissipation_lubrication_normal + dissipation_lubrication_tangential + dissipation_sliding;
+  }
+  double energy() const { return kinetic_translational + kinetic_rotational + elastic_normal + elastic_tangential; }
+};
+
+/// Stress (Eq. 3) by source at one sampling step, already reduced over ranks and divided by −V, and the energy terms.
 struct StressSample {
   std::int64_t step = 0;
   double time = 0.0;
   double strain = 0.0;  ///< accumulated γ̇ t
   Tensor3 contact, fluid, kinetic;
   std::int64_t contacts = 0, lubricated = 0;
+  EnergySample energy;
   Tensor3 total() const {
     Tensor3 s = contact;
     s += fluid;
@@ -127,6 +142,10 @@ class Simulation {
   std::int64_t rebuild_count() const { return rebuilds_; }
   std::size_t pair_count() const { return list_.size(); }
   PhaseTimers& timers() { return timers_; }
+  /// The largest upper (row-sum) and lower bound λ dt on the lubrication damping met at a rebuild of this
+  /// invocation (0 dry; docs/model.md §M8).
+  double max_lubrication_damping_dt() const { return max_lubrication_damping_dt_; }
+  double max_lubrication_damping_lower_dt() const { return max_lubrication_damping_lower_dt_; }
 
   /// Owned particles' current state.
   std::vector<ParticleState> owned_state() const;
@@ -144,6 +163,10 @@ class Simulation {
   /// contact history in list order, gather plan and the skin reference.
   void build_plans();
   void check_box_size() const;
+  /// At a rebuild: bounds the largest lubrication damping rate λ from above (row sums of the resistance) and below
+  /// (one sphere's, one pair's mode) and throws InstabilityError when the lower bound × dt exceeds 2 (docs/model.md
+  /// §M8).
+  void check_lubrication_damping();
   /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
   /// the first share of the pairs without ghost partners; the reverse exchange then travels while the rest of
   /// them are computed (not in the deterministic kernel, whose remote shares go by exchange_pair_results).
@@ -154,6 +177,8 @@ class Simulation {
   void gather_pair_results();
   void snapshot_good_state();
   void sample();
+  /// γ̇ V σ_yx: the power the sheared boundary puts in (docs/model.md §M15).
+  double boundary_power(const Tensor3& total_stress) const;
   /// `initial`: the check of the state a fresh run starts from, whose overlaps the time step cannot have made.
   void check_overlap(double global_max_overlap, bool initial = false) const;
   double list_cutoff() const;
@@ -182,6 +207,7 @@ class Simulation {
 
   std::int64_t step_ = 0;
   std::int64_t rebuilds_ = 0;
+  double max_lubrication_damping_dt_ = 0.0, max_lubrication_damping_lower_dt_ = 0.0;
   PairTally tally_;
   PairForceStats force_stats_;  // from the last force evaluation, checked (over all ranks) at the next step
   std::vector<StressSample> samples_;

@@ -30,7 +30,7 @@ class CheckpointError : public SceneError {
 };
 
 inline constexpr const char* kCheckpointFormat = "rheodem checkpoint";
-inline constexpr std::int64_t kCheckpointVersion = 1;
+inline constexpr std::int64_t kCheckpointVersion = 2;  ///< 2: stress samples carry the energy terms (§M15)
 
 struct CheckpointMeta {
   std::string scene_text;      ///< the scene as first given (with its overrides)

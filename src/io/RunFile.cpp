@@ -143,6 +143,7 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   strain_ = open_series(observables, "strain", resume_step);
   contacts_ = open_series(observables, "contacts", resume_step);
   lubricated_ = open_series(observables, "lubricated_pairs", resume_step);
+  energy_ = open_series(observables, "energy", resume_step);
   if (h5::exists(file_, "pairs")) {
     const h5::Handle group = h5::open_group(file_, "pairs");
     hsize_t frames = h5::shape(group, "step").at(0);
@@ -256,6 +257,7 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   strain_ = make_series(observables, "strain", H5T_IEEE_F64LE, {});
   contacts_ = make_series(observables, "contacts", H5T_STD_I64LE, {});
   lubricated_ = make_series(observables, "lubricated_pairs", H5T_STD_I64LE, {});
+  energy_ = make_series(observables, "energy", H5T_IEEE_F64LE, {8});
   if (info.pairs_every > 0) create_pairs(info.pairs_every);
   flush();
 }
@@ -444,7 +446,23 @@ void RunFile::write_observables(std::span<const core::StressSample> samples) {
     strain_.value.append(&s.strain, 0, one, H5T_NATIVE_DOUBLE);
     contacts_.value.append(&s.contacts, 0, one, H5T_NATIVE_INT64);
     lubricated_.value.append(&s.lubricated, 0, one, H5T_NATIVE_INT64);
+    const core::EnergySample& e = s.energy;
+    const double energy[8] = {e.power_in,
+                              e.dissipation_lubrication_normal,
+                              e.dissipation_lubrication_tangential,
+                              e.dissipation_sliding,
+                              e.kinetic_translational,
+                              e.kinetic_rotational,
+                              e.elastic_normal,
+                              e.elastic_tangential};
+    append_time(energy_, s.step, s.time);
+    energy_.value.append(energy, 0, rank_ == 0 ? 8 : 0, H5T_NATIVE_DOUBLE);
   }
+}
+
+void RunFile::write_energy_residual(double residual) {
+  const h5::Handle observables = h5::open_group(file_, "observables");
+  h5::write_attribute(observables, "energy_residual", residual);
 }
 
 void RunFile::flush() {

@@ -57,6 +57,9 @@ class RunFile {
   /// Collective: appends the stress samples (identical on every rank) not yet written whose step is a multiple of
   /// the observables interval.
   void write_observables(std::span<const core::StressSample> samples);
+  /// Collective (the same value on every rank): the run's energy-balance residual (docs/model.md §M15) as the
+  /// attribute observables/energy_residual; NaN where it is undefined.
+  void write_energy_residual(double residual);
   /// Collective: one frame of pair records (each rank its own pairs), stored in (id_i, id_j) order whatever the
   /// rank count.
   void write_pairs(std::int64_t step, double time, std::span<const core::PairRecord> local);
@@ -110,6 +113,7 @@ class RunFile {
 
   Series box_, position_, image_, velocity_, omega_, force_;
   Series stress_contact_, stress_fluid_, stress_kinetic_, stress_total_, strain_, contacts_, lubricated_;
+  Series energy_;  ///< the energy terms of §M15 per sample (docs/output.md)
 
   /// Rank that writes row `row`.
   int writer_of(std::size_t row) const;

@@ -113,6 +113,19 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
     json.value("steady_state_error", r.steady_error);
   }
   put_stopping(json, r.stopping);
+  json.begin_object("energy_balance")
+      .value("residual", r.energy.residual)
+      .value("verdict", r.energy_verdict)
+      .value("power_in", r.energy.power_in)
+      .value("dissipation", r.energy.dissipation)
+      .value("dissipation_lubrication_normal", r.energy.dissipation_lubrication_normal)
+      .value("dissipation_lubrication_tangential", r.energy.dissipation_lubrication_tangential)
+      .value("dissipation_sliding", r.energy.dissipation_sliding)
+      .value("energy_rate", r.energy.energy_rate)
+      .value("warn_above", analysis::kEnergyResidualWarn)
+      .value("stop_above", analysis::kEnergyResidualStop)
+      .value("definition", "(power_in - dissipation - energy_rate) / power_in over the averaged samples, docs/model.md")
+      .end_object();
   json.begin_object("box")
       .value("lx", r.box_lengths.x)
       .value("ly", r.box_lengths.y)
@@ -126,6 +139,8 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("lubrication_limit", r.dt_limits.lubrication)
       .value("shear_limit", r.dt_limits.shear)
       .value("limited_by", scene.dt ? std::string("run.dt") : r.dt_limits.limited_by)
+      .value("lubrication_damping_dt_max", r.lubrication_damping_dt)
+      .value("lubrication_damping_lower_dt_max", r.lubrication_damping_lower_dt)
       .end_object();
   json.begin_object("timers_seconds")
       .value("neighbor", r.timers.neighbor)

@@ -63,6 +63,11 @@ struct RunReport {
   std::optional<analysis::SteadyState> steady;  ///< absent when the run was too short to average
   std::string steady_error;                     ///< why `steady` is absent
   StoppingReport stopping;
+  /// The energy balance (docs/model.md §M15) over the averaged samples, or over all samples without a steady state.
+  analysis::EnergyBalance energy;
+  std::string energy_verdict;  ///< "ok", "warning" (|ε| > kEnergyResidualWarn), "unstable" or "undefined"
+  /// The largest upper and lower bounds λ dt on the lubrication damping met at a rebuild (docs/model.md §M8).
+  double lubrication_damping_dt = 0.0, lubrication_damping_lower_dt = 0.0;
 };
 
 void write_summary_json(const std::string& path, const Scene& scene, const RunReport& report);
