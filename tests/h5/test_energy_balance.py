@@ -72,8 +72,7 @@ def main():
         stress = f["observables/stress_total/value"][()]
         if energy.shape != (stress.shape[0], 8):
             failures.append(f"run.h5: observables/energy has shape {energy.shape}")
-        edges = f["particles/all/box/edges/value"][0]
-        volume = edges[0, 0] * edges[1, 1] * edges[2, 2]
+        volume = s["box"]["lx"] * s["box"]["ly"] * s["box"]["lz"]
         if not np.allclose(energy[:, 0], 1e-2 * volume * stress[:, 1, 0], rtol=1e-12, atol=0):
             failures.append("run.h5: the power in is not gammadot V sigma_yx of the same records")
         if np.any(energy[:, 1:4] < 0) or not np.any(energy[:, 1:4] > 0):
