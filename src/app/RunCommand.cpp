@@ -10,6 +10,7 @@
 #include <numbers>
 #include <optional>
 #include <random>
+#include <span>
 #include <sstream>
 
 #include "analysis/Rheology.hpp"
@@ -281,6 +282,29 @@ std::string energy_instability(const io::RunReport& report) {
   return msg.str();
 }
 
+/// Samples per energy-balance check during a run.
+constexpr std::size_t kEnergyWindow = 100;
+
+/// After every kEnergyWindow-th sample (counted from the run's start, so a continued run checks the same windows),
+/// the energy balance of the last kEnergyWindow samples (docs/model.md §M15, which holds in the transient too): far
+/// off, the run stops as unstable now instead of at its end. The samples are the same on every rank: all stop
+/// together.
+void check_energy_window(const std::vector<core::StressSample>& samples, std::size_t& checked, bool root) {
+  if (samples.size() == checked || samples.size() % kEnergyWindow != 0) return;
+  checked = samples.size();
+  const auto window = std::span<const core::StressSample>(samples).last(kEnergyWindow);
+  const analysis::EnergyBalance e = analysis::energy_balance(window);
+  if (!(std::abs(e.residual) > analysis::kEnergyResidualStop)) return;
+  std::ostringstream msg;
+  msg << "unstable at step " << window.back().step << ": the energy balance of the last " << kEnergyWindow
+      << " samples (steps " << window.front().step << "-" << window.back().step << ") has residual " << e.residual
+      << " (power in " << e.power_in << ", dissipation " << e.dissipation << ", dE/dt " << e.energy_rate << "), beyond "
+      << analysis::kEnergyResidualStop << ": the integration does not conserve energy and its "
+      << "stresses are wrong (docs/accuracy.md); the time step is likely too large (lower run.dt or leave it "
+      << "automatic)";
+  throw core::InstabilityError(msg.str(), root);
+}
+
 /// The directory a run writes to: --out, else the checkpoint's directory for a continued run, else
 /// runs/<scene name>.
 std::string output_directory_of(const RunOptions& options) {
@@ -548,6 +572,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   auto last_report = start;
   int stopped_by = 0;
   bool stopped_steady = false;
+  std::size_t energy_checked = sim.samples().size();
   try {
     while (sim.step_count() < n_steps) {
       core::StepRequests requests;
@@ -559,6 +584,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
       const bool pair_step = scene.pairs_every > 0 && (sim.step_count() + 1) % scene.pairs_every == 0;
       if (pair_step) sim.record_pairs_next_step();
       sim.step();
+      check_energy_window(sim.samples(), energy_checked, root);
       const std::int64_t step = sim.step_count();
       if (pair_step) {
         const auto t0 = Clock::now();

@@ -9,7 +9,12 @@
 //     to 4x this step and goes unstable at 8x (dt ≈ 0.58 t0, near the velocity-Verlet bound ω dt < 2 for a sphere
 //     held by several contacts); a collisional flow (φ = 0.5, St ≈ 2000) is still stable at 8x, with P off by 3σ.
 //   - f_l = 0.2: in the viscous regime (φ = 0.5, η̂ = 2.15e-3) 2x this step reproduces σ_xy to 1e-3; 4x gives a
-//     wrong, negative pressure without blowing up (over-corrected damping), 8x blows up.
+//     wrong, negative pressure without blowing up (over-corrected damping), 8x blows up. The single-pair rate
+//     understates a sphere damped by several clamped neighbours: the row-sum bound of docs/model.md M8.1 reaches
+//     λ dt = 2.9-4.3 at this step (φ = 0.50-0.62) and 5.8 at 2x, where the energy balance still closes to 3e-4,
+//     while the 4x run's residual is -86 (docs/accuracy.md). The bound overestimates the true rate 2-3 fold and is
+//     kept as a check at rebuilds (Simulation::check_lubrication_damping), not as the rule; the residual (§M15)
+//     catches the over-corrected runs.
 //   - f_s = 0.01: in the soft, intermediate regime (φ = 0.5, η̂ = 5e-5, γ̂̇ = 0.2) the contact step 0.072 biases P
 //     by −2% (3 standard errors) and 0.036 by −0.8%; 0.01/γ̇ = 0.05 there. A pair one diameter apart in the
 //     gradient direction then moves 0.01 d relative to each other per step.

@@ -7,7 +7,8 @@
    summary.json, on the console and in run.h5 (observables/energy and the attribute energy_residual); the power-in
    column is γ̇ V σ_yx of the same records, and every dissipation is >= 0.
 2. The same run at 4x the automatic step (over-corrected lubrication, bench/bench_accuracy.py) ends with exit 3 and
-   the energy-balance diagnosis, its summary.json saying "unstable".
+   the energy-balance diagnosis, its summary.json saying "unstable"; sampled often enough, it stops during the run,
+   at the first check of the last 100 samples, with its last good state.
 Exit status 1 with a list of failures otherwise.
 """
 import json
@@ -89,10 +90,17 @@ def main():
         b = json.load(open(os.path.join(broken, "summary.json")))["energy_balance"]
         if b["verdict"] != "unstable":
             failures.append(f"4x step: summary.json verdict {b['verdict']}, residual {b['residual']}")
+    # Sampled every 2 steps it has 100 samples by step 200 of 484: the check of the last 100 stops it there.
+    early = os.path.join(work, "early")
+    r = run(rheodem, scene, early, [f"run.dt={4 * s['dt']!r}", "run.sample_every=2"])
+    if (r.returncode != 3 or "unstable at step 200: the energy balance of the last 100 samples" not in r.stderr
+            or not os.path.exists(os.path.join(early, "last_good_state.csv"))):
+        failures.append(f"4x step, sampled every 2 steps: exit {r.returncode}, expected 3 at step 200 with the "
+                        f"energy diagnosis and the last good state\n{r.stderr[-2000:]}")
     if failures:
         print("\n".join(failures))
         sys.exit(1)
-    print(f"healthy residual {e['residual']:.3g}; 4x step stopped with exit 3")
+    print(f"healthy residual {e['residual']:.3g}; 4x step stopped with exit 3, at its end and during the run")
 
 
 if __name__ == "__main__":
