@@ -210,3 +210,25 @@ TEST_CASE("lubrication damping bounds: a light sphere clamped between six heavy 
     CHECK_THAT(e.what(), Catch::Contains("lambda dt = 2.66667"));
   }
 }
+
+TEST_CASE("the residual of a window: (<P_in> - <D> - dE/dt) / |<P_in>|", "[energy]") {
+  // P_in = 1, D = 0.9 and E growing by 0.05 per unit time: ε = 0.05. A negative power in against the same
+  // dissipation (a broken run) gives ε ≤ −1, not a flipped sign.
+  std::vector<core::StressSample> window(11);
+  for (std::size_t k = 0; k < window.size(); ++k) {
+    window[k].time = 2.0 * static_cast<double>(k);
+    window[k].energy.power_in = k % 2 ? 1.2 : 0.8;
+    window[k].energy.dissipation_lubrication_normal = 0.5;
+    window[k].energy.dissipation_sliding = 0.4;
+    window[k].energy.kinetic_translational = 3.0 + 0.05 * window[k].time;
+  }
+  window.back().energy.power_in = 1.0;  // mean 1 over the 11 samples (5 × 1.2, 5 × 0.8, 1 × 1)
+  const analysis::EnergyBalance b = analysis::energy_balance(window);
+  CHECK(b.power_in == Approx(1.0));
+  CHECK(b.dissipation == Approx(0.9));
+  CHECK(b.energy_rate == Approx(0.05));
+  CHECK(b.residual == Approx(0.05));
+  for (auto& s : window) s.energy.power_in = -0.1;
+  CHECK(analysis::energy_balance(window).residual == Approx((-0.1 - 0.9 - 0.05) / 0.1));
+  CHECK(std::isnan(analysis::energy_balance(std::span<const core::StressSample>()).residual));
+}

@@ -39,7 +39,8 @@ EnergyBalance energy_balance(std::span<const core::StressSample> window) {
   b.dissipation = b.dissipation_lubrication_normal + b.dissipation_lubrication_tangential + b.dissipation_sliding;
   const double span = window.back().time - window.front().time;
   if (span > 0.0) b.energy_rate = (window.back().energy.energy() - window.front().energy.energy()) / span;
-  if (span > 0.0 && b.power_in > 0.0) b.residual = (b.power_in - b.dissipation - b.energy_rate) / b.power_in;
+  // |⟨P_in⟩|: a mean power in ≤ 0 against a positive dissipation (a broken run) gives ε ≤ −1, not a sign flip.
+  if (span > 0.0 && b.power_in != 0.0) b.residual = (b.power_in - b.dissipation - b.energy_rate) / std::abs(b.power_in);
   return b;
 }
 

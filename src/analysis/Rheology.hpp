@@ -18,7 +18,7 @@ namespace rheodem::analysis {
 
 /// The energy balance of the averaged samples (docs/model.md §M15): mean power in, mean dissipation by term, the
 /// rate of change of the stored energy over the window and the relative residual
-///     ε = (⟨P_in⟩ − ⟨D⟩ − ΔE/Δt) / ⟨P_in⟩,
+///     ε = (⟨P_in⟩ − ⟨D⟩ − ΔE/Δt) / |⟨P_in⟩|,
 /// NaN when there is no power in (no shear) or fewer than 2 samples span a time.
 struct EnergyBalance {
   double power_in = 0.0;

@@ -124,7 +124,8 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
       .value("energy_rate", r.energy.energy_rate)
       .value("warn_above", analysis::kEnergyResidualWarn)
       .value("stop_above", analysis::kEnergyResidualStop)
-      .value("definition", "(power_in - dissipation - energy_rate) / power_in over the averaged samples, docs/model.md")
+      .value("definition",
+             "(power_in - dissipation - energy_rate) / |power_in| over the averaged samples, docs/model.md M15")
       .end_object();
   json.begin_object("box")
       .value("lx", r.box_lengths.x)
