@@ -204,9 +204,10 @@ TEST_CASE("lubrication damping bounds: a light sphere clamped between six heavy 
   try {
     comm::HaloExchange exchange(MPI_COMM_WORLD);
     core::Simulation sim(p, core::Box({10.0, 10.0, 10.0}, 0.0), six, exchange);
+    sim.step();  // the initial state's check fails at the first step, which keeps that state as the last good one
     FAIL("six clamped neighbours were accepted");
   } catch (const core::InstabilityError& e) {
-    CHECK_THAT(e.what(), Catch::Contains("particle 0") && Catch::Contains("lower run.dt"));
+    CHECK_THAT(e.what(), Catch::Contains("unstable at step 0: particle 0") && Catch::Contains("lower run.dt"));
     CHECK_THAT(e.what(), Catch::Contains("lambda dt = 2.66667"));
   }
 }

@@ -46,6 +46,7 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
   h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
   check_box_size();
   rebuild();
+  check_lubrication_damping(true);
   // The initial evaluation must not advance the tangential history: the first step's forces do that.
   compute_forces(false, HistoryUpdate::Hold);
   check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction), true);
@@ -176,7 +177,6 @@ void Simulation::rebuild() {
   }
   build_plans();
   ++rebuilds_;
-  check_lubrication_damping();
 }
 
 namespace {
@@ -197,7 +197,7 @@ double largest_eigenvalue(const Vec3& d, const Vec3& o) {
 
 }  // namespace
 
-void Simulation::check_lubrication_damping() {
+void Simulation::check_lubrication_damping(bool defer) {
   // Explicit damping diverges when λ dt > 2, λ the largest eigenvalue of M⁻¹C, C the lubrication resistance
   // (docs/model.md §M8, Eqs. M8.1-M8.2). Bounds, from each sphere's block A_i = Σ_j c_ij n nᵀ:
   //   upper (Gershgorin, the row sums):   λ ≤ max_i 2 tr(A_i) / m_i
@@ -253,7 +253,10 @@ void Simulation::check_lubrication_damping() {
       << " (docs/model.md M8), lambda dt = " << lower << " > " << kLubricationDampingLimit
       << ": the explicit update of the lubrication forces diverges; "
       << "lower run.dt below " << kLubricationDampingLimit / bounds[0] << " or leave it automatic";
-  throw InstabilityError(msg.str(), here);
+  if (defer)
+    deferred_instability_.emplace(msg.str(), here);
+  else
+    throw InstabilityError(msg.str(), here);
 }
 
 void Simulation::build_plans() {
@@ -468,6 +471,8 @@ void Simulation::check_overlap(double global_max_overlap, bool initial) const {
 }
 
 void Simulation::step() {
+  // The initial state's damping check fails at the first step, so that the run keeps that state as its last good one.
+  if (deferred_instability_) throw *deferred_instability_;
   const bool sampling = params_.sample_every > 0 && (step_ + 1) % static_cast<std::int64_t>(params_.sample_every) == 0;
   const double half_dt = 0.5 * params_.dt;
   const std::size_t n = store_.n_owned();
@@ -539,6 +544,7 @@ void Simulation::step() {
   }
   if (rebuilding) {
     rebuild();
+    check_lubrication_damping(false);
     compute_forces(sampling, HistoryUpdate::Advance);
   } else if (exchange_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
     {

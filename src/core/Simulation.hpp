@@ -16,6 +16,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <unordered_map>
@@ -163,10 +164,10 @@ class Simulation {
   /// contact history in list order, gather plan and the skin reference.
   void build_plans();
   void check_box_size() const;
-  /// At a rebuild: bounds the largest lubrication damping rate λ from above (row sums of the resistance) and below
-  /// (one sphere's, one pair's mode) and throws InstabilityError when the lower bound × dt exceeds 2 (docs/model.md
-  /// §M8).
-  void check_lubrication_damping();
+  /// After a rebuild (before the forces, whose slots it uses): bounds the largest lubrication damping rate λ from
+  /// above (row sums of the resistance) and below (one sphere's, one pair's mode) and throws InstabilityError when
+  /// the lower bound × dt exceeds 2 (docs/model.md §M8); with `defer` (the initial state) the next step throws it.
+  void check_lubrication_damping(bool defer);
   /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
   /// the first share of the pairs without ghost partners; the reverse exchange then travels while the rest of
   /// them are computed (not in the deterministic kernel, whose remote shares go by exchange_pair_results).
@@ -208,6 +209,7 @@ class Simulation {
   std::int64_t step_ = 0;
   std::int64_t rebuilds_ = 0;
   double max_lubrication_damping_dt_ = 0.0, max_lubrication_damping_lower_dt_ = 0.0;
+  std::optional<InstabilityError> deferred_instability_;
   PairTally tally_;
   PairForceStats force_stats_;  // from the last force evaluation, checked (over all ranks) at the next step
   std::vector<StressSample> samples_;
