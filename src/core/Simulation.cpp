@@ -207,6 +207,7 @@ void Simulation::check_lubrication_damping(bool defer) {
   // the force (diagonal) and torque (off-diagonal) slots and the reverse exchange, since a pair is listed on one rank
   // only; forces are zeroed and recomputed right after every rebuild.
   if (!params_.fluid.enabled()) return;
+  ScopedTimer timer(timers_.neighbor);  // part of the rebuild
   std::fill(store_.force.begin(), store_.force.end(), Vec3{});
   std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
   double worst_pair = 0.0;
