@@ -1,5 +1,6 @@
 #include "analysis/Rheology.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -22,7 +23,7 @@ std::optional<MeanError> defined_or_absent(MeanError m) {
 
 EnergyBalance energy_balance(std::span<const core::StressSample> window) {
   EnergyBalance b;
-  b.residual = std::numeric_limits<double>::quiet_NaN();
+  b.residual = b.imbalance = std::numeric_limits<double>::quiet_NaN();
   if (window.empty()) return b;
   for (const auto& sample : window) {
     const core::EnergySample& e = sample.energy;
@@ -41,6 +42,9 @@ EnergyBalance energy_balance(std::span<const core::StressSample> window) {
   if (span > 0.0) b.energy_rate = (window.back().energy.energy() - window.front().energy.energy()) / span;
   // |⟨P_in⟩|: a mean power in ≤ 0 against a positive dissipation (a broken run) gives ε ≤ −1, not a sign flip.
   if (span > 0.0 && b.power_in != 0.0) b.residual = (b.power_in - b.dissipation - b.energy_rate) / std::abs(b.power_in);
+  const double scale = std::max({std::abs(b.power_in), b.dissipation, std::abs(b.energy_rate)});
+  if (span > 0.0 && b.power_in != 0.0 && scale > 0.0)
+    b.imbalance = (b.power_in - b.dissipation - b.energy_rate) / scale;
   return b;
 }
 

@@ -26,12 +26,15 @@ struct EnergyBalance {
   double dissipation_lubrication_normal = 0.0, dissipation_lubrication_tangential = 0.0, dissipation_sliding = 0.0;
   double energy_rate = 0.0;  ///< (E_last − E_first) / (t_last − t_first)
   double residual = 0.0;
+  /// The same imbalance over the largest of |⟨P_in⟩|, ⟨D⟩ and |ΔE/Δt|: bounded by 2, near ε in a steady state, and
+  /// small in a healthy transient where stored energy decays with little power in (ε is not). The stop test uses it.
+  double imbalance = 0.0;
 };
 
 /// A residual of more than this (in magnitude) warns: the run conserves energy worse than every healthy run measured
 /// (docs/accuracy.md, "Energy balance").
 inline constexpr double kEnergyResidualWarn = 0.1;
-/// A residual of more than this stops the run as unstable (exit 3).
+/// An imbalance (EnergyBalance::imbalance) of more than this stops the run as unstable (exit 3).
 inline constexpr double kEnergyResidualStop = 0.5;
 
 struct SteadyState {

@@ -252,10 +252,10 @@ void print_stopping(const io::StoppingReport& s, double strain) {
 void assess_energy_balance(io::RunReport& report, const std::vector<core::StressSample>& samples) {
   report.energy = report.steady ? report.steady->energy : analysis::energy_balance(samples);
   const double residual = std::abs(report.energy.residual);
-  report.energy_verdict = !std::isfinite(residual)                   ? "undefined"
-                          : residual > analysis::kEnergyResidualStop ? "unstable"
-                          : residual > analysis::kEnergyResidualWarn ? "warning"
-                                                                     : "ok";
+  report.energy_verdict = !std::isfinite(residual)                                            ? "undefined"
+                          : std::abs(report.energy.imbalance) > analysis::kEnergyResidualStop ? "unstable"
+                          : residual > analysis::kEnergyResidualWarn                          ? "warning"
+                                                                                              : "ok";
 }
 
 /// The console's line on the energy balance; the error that ends an "unstable" run (exit 3), after its outputs.
@@ -273,9 +273,9 @@ void print_energy_balance(const io::RunReport& report) {
 
 std::string energy_instability(const io::RunReport& report) {
   std::ostringstream msg;
-  msg << "unstable: the energy balance residual is " << report.energy.residual << " (power in "
-      << report.energy.power_in << ", dissipation " << report.energy.dissipation << ", dE/dt "
-      << report.energy.energy_rate << "), beyond " << analysis::kEnergyResidualStop
+  msg << "unstable: the energy balance residual is " << report.energy.residual << ", off by " << report.energy.imbalance
+      << " of its largest term (power in " << report.energy.power_in << ", dissipation " << report.energy.dissipation
+      << ", dE/dt " << report.energy.energy_rate << "), beyond " << analysis::kEnergyResidualStop
       << ": the integration does not conserve energy and its stresses are wrong (docs/accuracy.md); the time step "
       << "dt = " << report.dt << " is likely too large (lower run.dt or leave it automatic); the run's outputs are "
       << "written but must not be used";
@@ -294,12 +294,13 @@ void check_energy_window(const std::vector<core::StressSample>& samples, std::si
   checked = samples.size();
   const auto window = std::span<const core::StressSample>(samples).last(kEnergyWindow);
   const analysis::EnergyBalance e = analysis::energy_balance(window);
-  if (!(std::abs(e.residual) > analysis::kEnergyResidualStop)) return;
+  if (!(std::abs(e.imbalance) > analysis::kEnergyResidualStop)) return;
   std::ostringstream msg;
   msg << "unstable at step " << window.back().step << ": the energy balance of the last " << kEnergyWindow
-      << " samples (steps " << window.front().step << "-" << window.back().step << ") has residual " << e.residual
-      << " (power in " << e.power_in << ", dissipation " << e.dissipation << ", dE/dt " << e.energy_rate << "), beyond "
-      << analysis::kEnergyResidualStop << ": the integration does not conserve energy and its "
+      << " samples (steps " << window.front().step << "-" << window.back().step << ") is off by " << e.imbalance
+      << " of its largest term (power in " << e.power_in << ", dissipation " << e.dissipation << ", dE/dt "
+      << e.energy_rate << "), beyond " << analysis::kEnergyResidualStop
+      << ": the integration does not conserve energy and its "
       << "stresses are wrong (docs/accuracy.md); the time step is likely too large (lower run.dt or leave it "
       << "automatic)";
   throw core::InstabilityError(msg.str(), root);
