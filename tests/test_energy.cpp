@@ -229,7 +229,9 @@ TEST_CASE("the residual of a window: (<P_in> - <D> - dE/dt) / |<P_in>|", "[energ
   CHECK(b.dissipation == Approx(0.9));
   CHECK(b.energy_rate == Approx(0.05));
   CHECK(b.residual == Approx(0.05));
+  CHECK(b.imbalance == Approx(0.05));  // over max(|P_in|, D, |dE/dt|) = P_in
   for (auto& s : window) s.energy.power_in = -0.1;
   CHECK(analysis::energy_balance(window).residual == Approx((-0.1 - 0.9 - 0.05) / 0.1));
+  CHECK(analysis::energy_balance(window).imbalance == Approx((-0.1 - 0.9 - 0.05) / 0.9));  // over D
   CHECK(std::isnan(analysis::energy_balance(std::span<const core::StressSample>()).residual));
 }
