@@ -261,9 +261,13 @@ void assess_energy_balance(io::RunReport& report, const std::vector<core::Stress
 /// The console's line on the energy balance; the error that ends an "unstable" run (exit 3), after its outputs.
 void print_energy_balance(const io::RunReport& report) {
   const analysis::EnergyBalance& e = report.energy;
-  std::printf(
-      "rheodem: energy balance residual %.3g (power in %.6g, dissipation %.6g, dE/dt %.3g; docs/model.md M15)\n",
-      e.residual, e.power_in, e.dissipation, e.energy_rate);
+  if (report.energy_verdict == "undefined") {
+    std::printf("rheodem: energy balance residual undefined (no power in: no shear or too few samples)\n");
+  } else {
+    std::printf(
+        "rheodem: energy balance residual %.3g (power in %.6g, dissipation %.6g, dE/dt %.3g; docs/model.md M15)\n",
+        e.residual, e.power_in, e.dissipation, e.energy_rate);
+  }
   std::fflush(stdout);
   if (report.energy_verdict == "warning")
     std::cerr << "rheodem: warning: the energy balance is off by " << 100.0 * e.residual << "% (more than "
