@@ -155,7 +155,7 @@ install(PROGRAMS scripts/plot_analysis.py scripts/regime_model.py scripts/fit_mo
 install(FILES scenes/default.toml scenes/physics-test.toml scenes/study.toml scenes/study-microstructure.toml
         DESTINATION ${CMAKE_INSTALL_DATADIR}/rheodem/scenes)
 install(FILES README.md ARCHITECTURE.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
-install(FILES docs/model.md docs/analysis.md docs/output.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
+install(FILES docs/model.md docs/analysis.md docs/output.md docs/accuracy.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs)
 install(FILES docs/validation/plan.md DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs/validation)
 
 if(RHEODEM_ENABLE_TESTS)
