@@ -96,6 +96,24 @@ void put_steady_state(JsonWriter& json, const RunReport& r) {
       .end_object();
 }
 
+/// The run's energy balance (docs/model.md §M15) and its verdict.
+void put_energy_balance(JsonWriter& json, const RunReport& r) {
+  json.begin_object("energy_balance")
+      .value("residual", r.energy.residual)
+      .value("verdict", r.energy_verdict)
+      .value("power_in", r.energy.power_in)
+      .value("dissipation", r.energy.dissipation)
+      .value("dissipation_lubrication_normal", r.energy.dissipation_lubrication_normal)
+      .value("dissipation_lubrication_tangential", r.energy.dissipation_lubrication_tangential)
+      .value("dissipation_sliding", r.energy.dissipation_sliding)
+      .value("energy_rate", r.energy.energy_rate)
+      .value("warn_above", analysis::kEnergyResidualWarn)
+      .value("stop_above", analysis::kEnergyResidualStop)
+      .value("definition",
+             "(power_in - dissipation - energy_rate) / |power_in| over the averaged samples, docs/model.md M15")
+      .end_object();
+}
+
 /// The box, the time step and where the wall time went.
 void put_box_and_costs(JsonWriter& json, const Scene& scene, const RunReport& r) {
   json.begin_object("box")
@@ -111,6 +129,8 @@ void put_box_and_costs(JsonWriter& json, const Scene& scene, const RunReport& r)
       .value("lubrication_limit", r.dt_limits.lubrication)
       .value("shear_limit", r.dt_limits.shear)
       .value("limited_by", scene.dt ? std::string("run.dt") : r.dt_limits.limited_by)
+      .value("lubrication_damping_dt_max", r.lubrication_damping_dt)
+      .value("lubrication_damping_lower_dt_max", r.lubrication_damping_lower_dt)
       .end_object();
   json.begin_object("timers_seconds")
       .value("neighbor", r.timers.neighbor)
@@ -165,6 +185,7 @@ void write_summary_json(const std::string& path, const Scene& scene, const RunRe
                  : 0.0);
   put_steady_state(json, r);
   put_stopping(json, r.stopping);
+  put_energy_balance(json, r);
   put_box_and_costs(json, scene, r);
   put_parallel(json, r);
   json.value("kernel", r.kernel);
