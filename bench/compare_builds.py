@@ -1,10 +1,11 @@
 #!/usr/bin/python3
-"""One-rank speed of two rheodem builds side by side (e.g. before and after a change), on the same sheared states.
+"""Speed of two rheodem builds side by side (e.g. before and after a change), on the same sheared states.
 
-  /usr/bin/python3 bench/compare_builds.py --old /tmp/oldbuild/rheodem --new build/rheodem [--repeat 5]
+  /usr/bin/python3 bench/compare_builds.py --old /tmp/oldbuild/rheodem --new build/rheodem [--repeat 5] [--ranks 2]
 
 For N = 2000 (3000 steps) and N = 30 000 (300 steps) at phi = 0.50 it shears a packing to strain 0.2 with the new
 build, then alternates the two builds on that state and prints the median particle-steps/s of each and their ratio.
+With --ranks N > 1 the timed runs use N MPI ranks (scripts/mpirun.sh); the preparation always runs on one.
 """
 import argparse
 import json
@@ -16,8 +17,9 @@ import sys
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def run(exe, scene, sets, out):
-    cmd = [exe, "run", scene, "--out", out, "--set", "run.progress_seconds=0"] + sum([["--set", s] for s in sets], [])
+def run(exe, scene, sets, out, ranks=1):
+    launcher = ["bash", os.path.join(ROOT, "scripts", "mpirun.sh"), "-n", str(ranks)] if ranks > 1 else []
+    cmd = launcher + [exe, "run", scene, "--out", out, "--set", "run.progress_seconds=0"] + sum([["--set", s] for s in sets], [])
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:
         sys.exit(f"{' '.join(cmd)}\n{r.stderr}")
@@ -31,6 +33,7 @@ def main():
     ap.add_argument("--new", default=os.path.join(ROOT, "build", "rheodem"))
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--work", default="/tmp/rheodem-compare")
+    ap.add_argument("--ranks", type=int, default=1, help="MPI ranks of the timed runs (default 1)")
     args = ap.parse_args()
     for n, steps in ((2000, 3000), (30000, 300)):
         prep = os.path.join(args.work, f"prep-{n}")
@@ -45,10 +48,10 @@ def main():
         for _ in range(args.repeat):
             for name in ("old", "new"):
                 s = run(getattr(args, name), os.path.join(ROOT, "bench", "bench-base.toml"), sets,
-                        os.path.join(args.work, name))
+                        os.path.join(args.work, name), args.ranks)
                 rates[name].append(s["particle_steps_per_second"])
         old, new = statistics.median(rates["old"]), statistics.median(rates["new"])
-        print(f"N={n}: old {old:.3g}  new {new:.3g}  new/old {new / old:.3f}", flush=True)
+        print(f"N={n} ranks={args.ranks}: old {old:.3g}  new {new:.3g}  new/old {new / old:.3f}", flush=True)
 
 
 if __name__ == "__main__":

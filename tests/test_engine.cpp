@@ -2,6 +2,7 @@
 #include <array>
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -9,6 +10,8 @@
 #include <numbers>
 
 #include "TestSupport.hpp"
+#include "core/CellGrid.hpp"
+#include "core/FieldPack.hpp"
 #include "core/Packing.hpp"
 #include "core/Random.hpp"
 #include "io/ParticleCsv.hpp"
@@ -333,4 +336,66 @@ TEST_CASE("deterministic summation: trajectories do not depend on the particles'
   }
   CHECK(identical == a.size());  // bit for bit
   CHECK(worst_plain < 1e-8);     // and the same physics as the accumulating kernel (round-off apart)
+}
+
+TEST_CASE("the field table's packers: a block round-trips bit for bit, ids beyond 2^53 exact", "[engine][fields]") {
+  // A double holds integers exactly only up to 2^53: these ids would come back rounded if they travelled as doubles.
+  constexpr std::int64_t kBig = (std::int64_t{1} << 60) + 1;
+  core::ParticleStore from;
+  for (int k = 0; k < 5; ++k) {
+    from.add_owned(test::particle(kBig + 2 * k, 1.0 + 0.1 * k, {0.1 * k, -0.3, 1e-17 * k}, {k * 0.25, -0.0, 3.0}));
+    from.image[static_cast<std::size_t>(k)] = {k, -k, 2};
+    from.force[static_cast<std::size_t>(k)] = {1.0 / 3.0, -k * 1e300, 0.0};
+  }
+  const core::FieldSet all = (core::FieldSet{1} << core::kParticleFieldCount) - 1;
+  REQUIRE(core::bytes_per_particle(all) ==
+          5 * sizeof(Vec3) + 3 * sizeof(double) + sizeof(std::int64_t) + sizeof(core::Int3));
+  const std::vector<std::uint32_t> order{3, 0, 4};
+  std::vector<std::byte> block(order.size() * core::bytes_per_particle(all));
+  std::byte* end = core::pack_fields(
+      from, all, order.size(), [&](std::size_t m) { return order[m]; }, block.data());
+  CHECK(end == block.data() + block.size());
+
+  core::ParticleStore to;
+  to.append_owned(order.size());
+  CHECK(core::unpack_fields(to, all, 0, order.size(), block.data()) == block.data() + block.size());
+  for (std::size_t m = 0; m < order.size(); ++m) {
+    const std::size_t i = order[m];
+    CHECK(to.id[m] == from.id[i]);
+    CHECK(std::memcmp(&to.x[m], &from.x[i], sizeof(Vec3)) == 0);
+    CHECK(std::memcmp(&to.v[m], &from.v[i], sizeof(Vec3)) == 0);  // −0.0 kept
+    CHECK(std::memcmp(&to.force[m], &from.force[i], sizeof(Vec3)) == 0);
+    CHECK(to.radius[m] == from.radius[i]);
+    CHECK(to.inv_mass[m] == from.inv_mass[i]);
+    CHECK(to.image[m] == from.image[i]);
+  }
+  CHECK(to.id[0] == kBig + 6);
+
+  // The transfers carry what the engine relies on: migration keeps every state the step needs, the halo build
+  // what the pair kernel reads, the reverse exchange the forces.
+  CHECK(core::fields_of(core::kMigrate) == (all & ~(core::field_bit("force") | core::field_bit("torque"))));
+  CHECK(core::fields_of(core::kReverse) == (core::field_bit("force") | core::field_bit("torque")));
+  CHECK(core::fields_of(core::kForward) == (core::field_bit("x") | core::field_bit("v") | core::field_bit("omega")));
+  CHECK((core::fields_of(core::kHaloBuild) & core::field_bit("radius")) != 0);
+  CHECK(core::field_bit("no such field") == 0);
+
+  // The reverse exchange's add: ghost forces into their sources, in order.
+  const std::vector<std::uint32_t> targets{1, 1};
+  std::vector<std::byte> forces(2 * core::bytes_per_particle(core::fields_of(core::kReverse)));
+  core::pack_fields(
+      from, core::fields_of(core::kReverse), 2, [](std::size_t m) { return m + 2; }, forces.data());
+  const Vec3 before = from.force[1];
+  core::add_fields(
+      from, core::fields_of(core::kReverse), 2, [&](std::size_t m) { return targets[m]; }, forces.data());
+  CHECK(from.force[1].y == (before.y + from.force[2].y) + from.force[3].y);
+}
+
+TEST_CASE("the cell index: truncation clamped into the grid, x fastest", "[engine][cells]") {
+  const core::CellGrid grid{{4, 3, 2}};
+  CHECK(grid.count() == 24);
+  CHECK(grid.coordinate(-1e-12 * 4, 0) == 0);  // a hair below the lower face
+  CHECK(grid.coordinate(3.999999, 0) == 3);
+  CHECK(grid.coordinate(4.0, 0) == 3);  // a point rounded onto the upper face
+  CHECK(grid.index(1, 2, 1) == (1 * 3 + 2) * 4 + 1);
+  CHECK(grid.cell_of({0.99, 0.0, 0.5}) == grid.index(3, 0, 1));
 }

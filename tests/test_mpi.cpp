@@ -180,6 +180,43 @@ TEST_CASE("deterministic summation: the same bits on any number of ranks over 20
   }
 }
 
+TEST_CASE("scenes whose forward exchange carries fewer fields, ids beyond 2^53: the same bits on any number of ranks",
+          "[mpi]") {
+  // Frictionless: a dry scene's ghosts get x alone, a normal-lubrication one x and v, a tangential one without the
+  // surface velocity x and v, with it x, v and ω (core/Simulation.cpp forward_fields). Ids above 2^53 would not
+  // survive the trip through a double in the halo, migration or gather.
+  struct Variant {
+    const char* name;
+    double eta;
+    bool tangential, surface_velocity;
+  };
+  for (const Variant& variant : {Variant{"dry", 0.0, false, false}, Variant{"normal lubrication", 0.002, false, false},
+                                 Variant{"tangential, translational", 0.002, true, false},
+                                 Variant{"tangential, surface velocity", 0.002, true, true}}) {
+    core::SimulationParams p;
+    p.contact.mu_p = 0.0;
+    p.fluid.eta = variant.eta;
+    p.fluid.tangential = variant.tangential;
+    p.fluid.surface_velocity = variant.surface_velocity;
+    p.shear_rate = 0.02;
+    p.dt = 0.02;
+    p.skin = 0.05;
+    p.deterministic = true;
+    Vec3 lengths;
+    auto start = make_state(400, 0.56, 51, core::Box({1, 1, 1}, p.shear_rate), 0.002, &lengths);
+    for (auto& q : start) q.id = (std::int64_t{1} << 60) + 3 * q.id;
+    for (auto& q : start) q.omega = {0.001 * static_cast<double>(q.id % 7), 0.0, -0.01};
+    const core::Box box(lengths, p.shear_rate, 0.0);
+    std::int64_t flips = 0;
+    const Comparison c = compare_runs(p, box, start, 1500, &flips);
+    INFO(variant.name << ": max |dx| " << c.position << ", |dv'| " << c.velocity << ", |dw| " << c.omega);
+    CHECK(flips == 1);
+    CHECK(c.position == 0.0);
+    CHECK(c.velocity == 0.0);
+    CHECK(c.omega == 0.0);
+  }
+}
+
 TEST_CASE("METIS decomposition, re-partitioned at every rebuild: the same bits as one rank", "[mpi][metis]") {
   core::SimulationParams p;
   p.fluid.eta = 0.002;

@@ -20,11 +20,7 @@ class CellDecomposition final : public Decomposition {
   const std::array<int, 3>& cells() const { return cells_; }
   const std::vector<int>& rank_of_cell() const { return rank_of_cell_; }
 
-  int owner(const core::Vec3& s) const override {
-    int c[3];
-    for (int a = 0; a < 3; ++a) c[a] = std::clamp(static_cast<int>(s[a] * cells_[a]), 0, cells_[a] - 1);
-    return rank_of_cell_[static_cast<std::size_t>((c[2] * cells_[1] + c[1]) * cells_[0] + c[0])];
-  }
+  int owner(const core::Vec3& s) const override { return rank_of_cell_[core::CellGrid{cells_}.cell_of(s)]; }
 
   void for_each_rank_near(const core::Vec3& s, const core::Vec3& w,
                           const std::function<void(int)>& visit) const override {
@@ -39,7 +35,7 @@ class CellDecomposition final : public Decomposition {
     for (int cz = lo[2]; cz <= hi[2]; ++cz)
       for (int cy = lo[1]; cy <= hi[1]; ++cy)
         for (int cx = lo[0]; cx <= hi[0]; ++cx)
-          seen_.push_back(rank_of_cell_[static_cast<std::size_t>((cz * cells_[1] + cy) * cells_[0] + cx)]);
+          seen_.push_back(rank_of_cell_[core::CellGrid{cells_}.index(cx, cy, cz)]);
     std::sort(seen_.begin(), seen_.end());
     seen_.erase(std::unique(seen_.begin(), seen_.end()), seen_.end());
     for (const int r : seen_) visit(r);

@@ -10,6 +10,7 @@
 #include <cmath>
 #include <functional>
 
+#include "core/CellGrid.hpp"
 #include "core/Vec3.hpp"
 
 namespace rheodem::comm {
@@ -31,14 +32,7 @@ class CartesianDecomposition final : public Decomposition {
   explicit CartesianDecomposition(std::array<int, 3> dims) : dims_(dims) {}
   const std::array<int, 3>& dims() const { return dims_; }
 
-  int owner(const core::Vec3& s) const override {
-    int c[3];
-    for (int a = 0; a < 3; ++a) {
-      c[a] = static_cast<int>(s[a] * dims_[a]);
-      c[a] = c[a] < 0 ? 0 : (c[a] >= dims_[a] ? dims_[a] - 1 : c[a]);
-    }
-    return (c[2] * dims_[1] + c[1]) * dims_[0] + c[0];
-  }
+  int owner(const core::Vec3& s) const override { return static_cast<int>(core::CellGrid{dims_}.cell_of(s)); }
 
   void for_each_rank_near(const core::Vec3& s, const core::Vec3& w,
                           const std::function<void(int)>& visit) const override {

@@ -1,8 +1,11 @@
 #include "comm/HaloExchange.hpp"
 
 #include "comm/CellDecomposition.hpp"
+#include "comm/VariableExchange.hpp"
+#include "core/FieldPack.hpp"
 
 #include <algorithm>
+#include <cstring>
 #include <numeric>
 #include <sstream>
 #include <stdexcept>
@@ -15,17 +18,25 @@ using core::Vec3;
 
 namespace {
 constexpr int kTagForward = 101, kTagReverse = 102, kTagPlan = 103, kTagResults = 104;
-constexpr std::size_t kStaticDoubles = 16;    // id, radius, 1/m, 1/I, image(3), x(3), v(3), ω(3)
-constexpr std::size_t kForwardDoubles = 9;    // x, v, ω
-constexpr std::size_t kReverseDoubles = 6;    // f, τ
-constexpr std::size_t kParticleDoubles = 16;  // x, v, ω, radius, 1/m, 1/I, id, image
-constexpr std::size_t kHistoryDoubles = 5;    // id_i, id_j, u^t (ids as doubles: exact below 2^53)
+// The blocks each transfer packs, generated from the field table (core/ParticleStore.hpp).
+constexpr core::FieldSet kHaloBuildFields = core::fields_of(core::kHaloBuild);
+constexpr core::FieldSet kReverseFields = core::fields_of(core::kReverse);
+constexpr core::FieldSet kMigrateFields = core::fields_of(core::kMigrate);
+constexpr core::FieldSet kPositionBit = core::field_bit("x"), kVelocityBit = core::field_bit("v");
+static_assert((kHaloBuildFields & core::field_bit("image")) == 0, "a ghost's image is the plan's, not its source's");
 
-void put(std::vector<double>& b, const Vec3& v) {
-  b.insert(b.end(), {v.x, v.y, v.z});
+template <class T>
+void put(std::vector<std::byte>& b, const T& value) {
+  const std::size_t at = b.size();
+  b.resize(at + sizeof(T));
+  std::memcpy(b.data() + at, &value, sizeof(T));
 }
-Vec3 get(const double* p) {
-  return {p[0], p[1], p[2]};
+template <class T>
+T get(const std::byte*& p) {
+  T value;
+  std::memcpy(static_cast<void*>(&value), p, sizeof(T));
+  p += sizeof(T);
+  return value;
 }
 }  // namespace
 
@@ -46,16 +57,10 @@ void HaloExchange::repartition(const core::ParticleStore& store, const core::Box
   std::array<int, 3> cells{};
   for (int a = 0; a < 3; ++a)
     cells[static_cast<std::size_t>(a)] = std::max(1, static_cast<int>(spacing[a] / options_.cell_width));
-  const CellDecomposition grid(cells, std::vector<int>(static_cast<std::size_t>(cells[0]) * cells[1] * cells[2], 0));
-  std::vector<std::int64_t> weight(grid.rank_of_cell().size(), 0);
-  for (std::size_t i = 0; i < store.n_owned(); ++i) {
-    const Vec3 s = box.to_fractional(store.x[i]);
-    int c[3];
-    for (int a = 0; a < 3; ++a)
-      c[a] = std::clamp(static_cast<int>(s[a] * cells[static_cast<std::size_t>(a)]), 0,
-                        cells[static_cast<std::size_t>(a)] - 1);
-    weight[static_cast<std::size_t>((c[2] * cells[1] + c[1]) * cells[0] + c[0])] += work.empty() ? 1 : work[i];
-  }
+  const core::CellGrid grid{cells};
+  std::vector<std::int64_t> weight(grid.count(), 0);
+  for (std::size_t i = 0; i < store.n_owned(); ++i)
+    weight[grid.cell_of(box.to_fractional(store.x[i]))] += work.empty() ? 1 : work[i];
   MPI_Allreduce(MPI_IN_PLACE, weight.data(), static_cast<int>(weight.size()), MPI_INT64_T, MPI_SUM, comm_);
   decomposition_ = std::make_unique<CellDecomposition>(cells, partition_cells_metis(cells, weight, size_));
   ++repartitions_;
@@ -95,100 +100,105 @@ void HaloExchange::migrate(core::ParticleStore& store, const core::Box& box, cor
   if (!work.empty() && work.size() != n) throw std::invalid_argument("migrate: one work value per owned particle");
   for (std::size_t i = 0; i < n; ++i) store.image[i] = store.image[i] + box.wrap(store.x[i], store.v[i]);
   if (size_ == 1) return;
-  if (options_.kind == DecompositionOptions::Kind::Metis) {
-    if (repartitions_ == 0) {
-      repartition(store, box, work);
-    } else if (++rebuilds_since_check_ >= options_.rebalance_every) {
-      rebuilds_since_check_ = 0;
-      const double mine =
-          work.empty() ? static_cast<double>(n) : static_cast<double>(std::accumulate(work.begin(), work.end(), 0LL));
-      double load[2] = {mine, mine};
-      MPI_Allreduce(MPI_IN_PLACE, &load[0], 1, MPI_DOUBLE, MPI_MAX, comm_);
-      MPI_Allreduce(MPI_IN_PLACE, &load[1], 1, MPI_DOUBLE, MPI_SUM, comm_);
-      if (load[0] > options_.rebalance_threshold * load[1] / size_) repartition(store, box, work);
-    }
-  }
-
-  std::vector<int> destination(n);
-  std::unordered_map<std::int64_t, int> leaving;  // id -> new owner
-  for (std::size_t i = 0; i < n; ++i) {
-    destination[i] = decomposition_->owner(box.to_fractional(store.x[i]));
-    if (destination[i] != rank_) leaving.emplace(store.id[i], destination[i]);
-  }
-  // Pack: per destination rank, [n_particles, n_history, particle records..., history records...].
-  std::vector<std::vector<double>> particles(static_cast<std::size_t>(size_)), entries(particles.size());
+  check_balance(store, box, work);
   std::vector<std::size_t> keep;
+  const auto outgoing = pack_leaving(store, box, history, keep);
+  const Blocks incoming = exchange_blocks(comm_, outgoing);
+  store.keep_owned(keep);
+  unpack_arrivals(store, history, incoming);
+}
+
+void HaloExchange::check_balance(const core::ParticleStore& store, const core::Box& box,
+                                 std::span<const std::int64_t> work) {
+  if (options_.kind != DecompositionOptions::Kind::Metis) return;
+  if (repartitions_ == 0) {
+    repartition(store, box, work);
+  } else if (++rebuilds_since_check_ >= options_.rebalance_every) {
+    rebuilds_since_check_ = 0;
+    const double mine = work.empty() ? static_cast<double>(store.n_owned())
+                                     : static_cast<double>(std::accumulate(work.begin(), work.end(), 0LL));
+    double load[2] = {mine, mine};
+    MPI_Allreduce(MPI_IN_PLACE, &load[0], 1, MPI_DOUBLE, MPI_MAX, comm_);
+    MPI_Allreduce(MPI_IN_PLACE, &load[1], 1, MPI_DOUBLE, MPI_SUM, comm_);
+    if (load[0] > options_.rebalance_threshold * load[1] / size_) repartition(store, box, work);
+  }
+}
+
+std::vector<std::vector<std::byte>> HaloExchange::pack_leaving(const core::ParticleStore& store, const core::Box& box,
+                                                               core::ContactHistoryMap& history,
+                                                               std::vector<std::size_t>& keep) const {
+  // Per destination rank: [n_particles, n_history (int64 each)], the particles' block of the migrated fields, then
+  // the history entries (id_i, id_j, u^t) of the pairs whose smaller id they carry.
+  const std::size_t n = store.n_owned();
+  std::vector<std::vector<std::uint32_t>> leaving(static_cast<std::size_t>(size_));
+  std::unordered_map<std::int64_t, int> new_owner;
+  keep.clear();
   keep.reserve(n);
   for (std::size_t i = 0; i < n; ++i) {
-    if (destination[i] == rank_) {
+    const int r = decomposition_->owner(box.to_fractional(store.x[i]));
+    if (r == rank_) {
       keep.push_back(i);
-      continue;
+    } else {
+      leaving[static_cast<std::size_t>(r)].push_back(static_cast<std::uint32_t>(i));
+      new_owner.emplace(store.id[i], r);
     }
-    auto& b = particles[static_cast<std::size_t>(destination[i])];
-    put(b, store.x[i]);
-    put(b, store.v[i]);
-    put(b, store.omega[i]);
-    b.insert(b.end(), {store.radius[i], store.inv_mass[i], store.inv_inertia[i], static_cast<double>(store.id[i]),
-                       static_cast<double>(store.image[i].x), static_cast<double>(store.image[i].y),
-                       static_cast<double>(store.image[i].z)});
   }
-  if (!leaving.empty()) {
+  std::vector<std::vector<std::byte>> entries(leaving.size());
+  std::vector<std::int64_t> entry_count(leaving.size(), 0);
+  if (!new_owner.empty()) {
     for (auto it = history.begin(); it != history.end();) {
-      const auto found = leaving.find(it->first.first);
-      if (found == leaving.end()) {
+      const auto found = new_owner.find(it->first.first);
+      if (found == new_owner.end()) {
         ++it;
         continue;
       }
-      auto& b = entries[static_cast<std::size_t>(found->second)];
-      b.insert(b.end(), {static_cast<double>(it->first.first), static_cast<double>(it->first.second)});
-      put(b, it->second);
+      const auto r = static_cast<std::size_t>(found->second);
+      put(entries[r], it->first.first);
+      put(entries[r], it->first.second);
+      put(entries[r], it->second);
+      ++entry_count[r];
       it = history.erase(it);
     }
   }
-  std::vector<int> send_counts(particles.size()), recv_counts(particles.size()), send_displ(particles.size()),
-      recv_displ(particles.size());
-  std::vector<double> send;
-  for (std::size_t r = 0; r < particles.size(); ++r) {
-    send_displ[r] = static_cast<int>(send.size());
-    send.push_back(static_cast<double>(particles[r].size() / kParticleDoubles));
-    send.push_back(static_cast<double>(entries[r].size() / kHistoryDoubles));
-    send.insert(send.end(), particles[r].begin(), particles[r].end());
-    send.insert(send.end(), entries[r].begin(), entries[r].end());
-    send_counts[r] = static_cast<int>(send.size()) - send_displ[r];
+  std::vector<std::vector<std::byte>> blocks(leaving.size());
+  for (std::size_t r = 0; r < leaving.size(); ++r) {
+    auto& b = blocks[r];
+    put(b, static_cast<std::int64_t>(leaving[r].size()));
+    put(b, entry_count[r]);
+    const std::size_t at = b.size();
+    b.resize(at + leaving[r].size() * core::bytes_per_particle(kMigrateFields));
+    core::pack_fields(
+        store, kMigrateFields, leaving[r].size(), [&](std::size_t m) { return leaving[r][m]; }, b.data() + at);
+    b.insert(b.end(), entries[r].begin(), entries[r].end());
   }
-  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
-  int total = 0;
-  for (std::size_t r = 0; r < particles.size(); ++r) {
-    recv_displ[r] = total;
-    total += recv_counts[r];
-  }
-  std::vector<double> recv(static_cast<std::size_t>(total));
-  MPI_Alltoallv(send.data(), send_counts.data(), send_displ.data(), MPI_DOUBLE, recv.data(), recv_counts.data(),
-                recv_displ.data(), MPI_DOUBLE, comm_);
+  return blocks;
+}
 
-  store.keep_owned(keep);
-  for (std::size_t r = 0; r < particles.size(); ++r) {
-    const double* p = recv.data() + recv_displ[r];
-    const auto n_particles = static_cast<std::size_t>(p[0]);
-    const auto n_entries = static_cast<std::size_t>(p[1]);
-    p += 2;
-    for (std::size_t k = 0; k < n_particles; ++k, p += kParticleDoubles) {
-      store.add_owned_raw(
-          get(p), get(p + 3), get(p + 6), p[9], p[10], p[11], static_cast<std::int64_t>(p[12]),
-          {static_cast<std::int32_t>(p[13]), static_cast<std::int32_t>(p[14]), static_cast<std::int32_t>(p[15])});
-    }
-    for (std::size_t k = 0; k < n_entries; ++k, p += kHistoryDoubles) {
-      history[core::pair_key(static_cast<std::int64_t>(p[0]), static_cast<std::int64_t>(p[1]))] = get(p + 2);
+void HaloExchange::unpack_arrivals(core::ParticleStore& store, core::ContactHistoryMap& history,
+                                   const Blocks& incoming) const {
+  for (std::size_t r = 0; r + 1 < incoming.begin.size(); ++r) {
+    if (incoming.begin[r] == incoming.begin[r + 1]) continue;
+    const std::byte* p = incoming.bytes.data() + incoming.begin[r];
+    const auto n_particles = static_cast<std::size_t>(get<std::int64_t>(p));
+    const auto n_entries = static_cast<std::size_t>(get<std::int64_t>(p));
+    const std::size_t first = store.n_owned();
+    store.append_owned(n_particles);
+    p = core::unpack_fields(store, kMigrateFields, first, n_particles, p);
+    for (std::size_t k = 0; k < n_entries; ++k) {
+      const auto id_i = get<std::int64_t>(p);
+      const auto id_j = get<std::int64_t>(p);
+      history[core::pair_key(id_i, id_j)] = get<Vec3>(p);
     }
   }
 }
 
 void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, double margin) {
-  const std::size_t n_owned = store.n_owned();
   store.clear_ghosts();
-  ghost_source_.clear();
-  ghost_image_.clear();
+  const std::size_t n_ghost = make_links(find_exports(store, box, halo_width(box, margin)));
+  fill_ghosts(store, box, n_ghost);
+}
 
+Vec3 HaloExchange::halo_width(const core::Box& box, double margin) {
   // The margin in fractional units along each axis: a perpendicular distance `margin` from a face of the cell.
   const Vec3 spacing = box.face_spacing();
   Vec3 w;
@@ -202,8 +212,13 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
       throw std::invalid_argument(msg.str());
     }
   }
-  std::vector<std::vector<std::pair<std::uint32_t, Int3>>> exports(static_cast<std::size_t>(size_));
-  for (std::size_t i = 0; i < n_owned; ++i) {
+  return w;
+}
+
+HaloExchange::Exports HaloExchange::find_exports(const core::ParticleStore& store, const core::Box& box,
+                                                 const Vec3& w) const {
+  Exports exports(static_cast<std::size_t>(size_));
+  for (std::size_t i = 0; i < store.n_owned(); ++i) {
     const Vec3 s = box.to_fractional(store.x[i]);
     for (int nz = -1; nz <= 1; ++nz) {
       if (s.z + nz < -w.z || s.z + nz >= 1.0 + w.z) continue;
@@ -221,10 +236,13 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
       }
     }
   }
+  return exports;
+}
+
+std::size_t HaloExchange::make_links(const Exports& exports) {
   std::vector<int> send_counts(exports.size()), recv_counts(exports.size());
   for (std::size_t r = 0; r < exports.size(); ++r) send_counts[r] = static_cast<int>(exports[r].size());
   MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
-
   links_.clear();
   std::size_t n_ghost = 0;
   for (std::size_t r = 0; r < exports.size(); ++r) {
@@ -240,94 +258,96 @@ void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, 
     n_ghost += link.import_count;
     links_.push_back(std::move(link));
   }
+  return n_ghost;
+}
+
+void HaloExchange::fill_ghosts(core::ParticleStore& store, const core::Box& box, std::size_t n_ghost) {
+  // Remote links: the halo-build block of the exported sources, then their image offsets; periodic self-images
+  // are copied within the store.
+  constexpr std::size_t per_ghost = core::bytes_per_particle(kHaloBuildFields) + sizeof(Int3);
   send_buffer_.assign(links_.size(), {});
   recv_buffer_.assign(links_.size(), {});
+  std::vector<std::size_t> incoming(links_.size());
   for (std::size_t q = 0; q < links_.size(); ++q) {
+    const Link& link = links_[q];
+    incoming[q] = link.import_count * per_ghost;
+    if (link.rank == rank_) continue;
     auto& b = send_buffer_[q];
-    b.clear();
-    for (std::size_t k = 0; k < links_[q].export_index.size(); ++k) {
-      const std::uint32_t i = links_[q].export_index[k];
-      const Int3 n = links_[q].export_image[k];
-      b.insert(b.end(), {static_cast<double>(store.id[i]), store.radius[i], store.inv_mass[i], store.inv_inertia[i],
-                         static_cast<double>(n.x), static_cast<double>(n.y), static_cast<double>(n.z)});
-      put(b, store.x[i]);
-      put(b, store.v[i]);
-      put(b, store.omega[i]);
-    }
+    b.resize(link.export_index.size() * per_ghost);
+    std::byte* end = core::pack_fields(
+        store, kHaloBuildFields, link.export_index.size(), [&](std::size_t m) { return link.export_index[m]; },
+        b.data());
+    if (!link.export_image.empty()) std::memcpy(end, link.export_image.data(), link.export_image.size() * sizeof(Int3));
   }
-  exchange_buffers(kStaticDoubles, kStaticDoubles, false);
+  exchange_sized(incoming, kTagForward);
 
+  const std::size_t n_owned = store.n_owned();
   store.resize_ghosts(n_ghost);
   ghost_source_.resize(n_ghost);
   ghost_image_.resize(n_ghost);
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
-    // Self-images read the records this rank packed for itself.
-    const std::vector<double>& records = link.rank == rank_ ? send_buffer_[q] : recv_buffer_[q];
-    for (std::size_t k = 0; k < link.import_count; ++k) {
-      const double* p = records.data() + k * kStaticDoubles;
-      const std::size_t gk = link.import_begin + k, g = n_owned + gk;
-      const Int3 n{static_cast<std::int32_t>(p[4]), static_cast<std::int32_t>(p[5]), static_cast<std::int32_t>(p[6])};
-      store.id[g] = static_cast<std::int64_t>(p[0]);
-      store.radius[g] = p[1];
-      store.inv_mass[g] = p[2];
-      store.inv_inertia[g] = p[3];
-      store.image[g] = n;
-      store.x[g] = get(p + 7) + box.image_shift(n);
-      store.v[g] = get(p + 10) + box.image_velocity_shift(n);
-      store.omega[g] = get(p + 13);
-      ghost_image_[gk] = n;
-      ghost_source_[gk] = link.rank == rank_ ? static_cast<std::int64_t>(link.export_index[k]) : -1;
+    const std::size_t first = n_owned + link.import_begin;
+    if (link.rank == rank_) {
+      core::copy_fields(store, kHaloBuildFields, first, link.import_count,
+                        [&](std::size_t m) { return link.export_index[m]; });
+      std::copy(link.export_image.begin(), link.export_image.end(), ghost_image_.begin() + link.import_begin);
+    } else {
+      const std::byte* images =
+          core::unpack_fields(store, kHaloBuildFields, first, link.import_count, recv_buffer_[q].data());
+      if (link.import_count > 0)
+        std::memcpy(ghost_image_.data() + link.import_begin, images, link.import_count * sizeof(Int3));
     }
+    for (std::size_t k = 0; k < link.import_count; ++k)
+      ghost_source_[link.import_begin + k] = link.rank == rank_ ? static_cast<std::int64_t>(link.export_index[k]) : -1;
   }
-  for (std::size_t q = 0; q < links_.size(); ++q)
-    if (links_[q].rank == rank_) send_buffer_[q].clear();
+  std::copy(ghost_image_.begin(), ghost_image_.end(), store.image.begin() + static_cast<std::ptrdiff_t>(n_owned));
+  shift_ghosts(store, box, kHaloBuildFields, 0, n_ghost);
 }
 
-void HaloExchange::exchange_buffers(std::size_t per_export, std::size_t per_import, bool reverse_direction) {
-  // Forward: we send per_export doubles for each export and receive per_import for each import; reverse swaps
-  // the roles. One message each way per link (possibly empty), so both sides always agree on what to expect.
-  std::vector<std::size_t> incoming(links_.size());
-  for (std::size_t q = 0; q < links_.size(); ++q)
-    incoming[q] = reverse_direction ? links_[q].export_index.size() * per_export : links_[q].import_count * per_import;
-  exchange_sized(incoming, reverse_direction ? kTagReverse : kTagForward);
+void HaloExchange::shift_ghosts(core::ParticleStore& store, const core::Box& box, core::FieldSet fields,
+                                std::size_t begin, std::size_t end) const {
+  // A ghost is its source seen through its image n: x + H n, v + n_y γ̇ L_y e_x (docs/model.md §M7).
+  const std::size_t n_owned = store.n_owned();
+  if (fields & kPositionBit)
+    for (std::size_t gk = begin; gk < end; ++gk)
+      store.x[n_owned + gk] = store.x[n_owned + gk] + box.image_shift(ghost_image_[gk]);
+  if (fields & kVelocityBit)
+    for (std::size_t gk = begin; gk < end; ++gk)
+      store.v[n_owned + gk] = store.v[n_owned + gk] + box.image_velocity_shift(ghost_image_[gk]);
 }
 
-void HaloExchange::forward(core::ParticleStore& store, const core::Box& box) {
-  begin_forward(store, box);
+void HaloExchange::forward(core::ParticleStore& store, const core::Box& box, core::FieldSet fields) {
+  begin_forward(store, box, fields);
   end_forward(store, box);
 }
 
-void HaloExchange::begin_forward(core::ParticleStore& store, const core::Box& box) {
-  const std::size_t n_owned = store.n_owned();
+void HaloExchange::begin_forward(core::ParticleStore& store, const core::Box& box, core::FieldSet fields) {
+  forward_fields_ = fields;
+  const std::size_t per_ghost = core::bytes_per_particle(fields);
   pending_.clear();
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
     if (link.rank == rank_) {  // periodic self-images: direct copies, no buffers
-      for (std::size_t k = 0; k < link.import_count; ++k) {
-        const std::size_t gk = link.import_begin + k, g = n_owned + gk, src = link.export_index[k];
-        store.x[g] = store.x[src] + box.image_shift(ghost_image_[gk]);
-        store.v[g] = store.v[src] + box.image_velocity_shift(ghost_image_[gk]);
-        store.omega[g] = store.omega[src];
-      }
+      core::copy_fields(store, fields, store.n_owned() + link.import_begin, link.import_count,
+                        [&](std::size_t m) { return link.export_index[m]; });
+      shift_ghosts(store, box, fields, link.import_begin, link.import_begin + link.import_count);
       continue;
     }
-    recv_buffer_[q].resize(link.import_count * kForwardDoubles);
+    recv_buffer_[q].resize(link.import_count * per_ghost);
     pending_.emplace_back();
-    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_DOUBLE, link.rank, kTagForward,
-              comm_, &pending_.back());
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_BYTE, link.rank, kTagForward, comm_,
+              &pending_.back());
   }
   for (std::size_t q = 0; q < links_.size(); ++q) {
-    if (links_[q].rank == rank_) continue;
+    const Link& link = links_[q];
+    if (link.rank == rank_) continue;
     auto& b = send_buffer_[q];
-    b.resize(links_[q].export_index.size() * kForwardDoubles);
-    double* p = b.data();
-    for (const std::uint32_t i : links_[q].export_index) {
-      const Vec3 fields[3] = {store.x[i], store.v[i], store.omega[i]};
-      for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
-    }
+    b.resize(link.export_index.size() * per_ghost);
+    core::pack_fields(
+        store, fields, link.export_index.size(), [&](std::size_t m) { return link.export_index[m]; }, b.data());
     pending_.emplace_back();
-    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_DOUBLE, links_[q].rank, kTagForward, comm_, &pending_.back());
+    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_BYTE, link.rank, kTagForward, comm_, &pending_.back());
   }
 }
 
@@ -340,17 +360,12 @@ void HaloExchange::progress() {
 void HaloExchange::end_forward(core::ParticleStore& store, const core::Box& box) {
   MPI_Waitall(static_cast<int>(pending_.size()), pending_.data(), MPI_STATUSES_IGNORE);
   pending_.clear();
-  const std::size_t n_owned = store.n_owned();
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
     if (link.rank == rank_) continue;
-    for (std::size_t k = 0; k < link.import_count; ++k) {
-      const double* p = recv_buffer_[q].data() + k * kForwardDoubles;
-      const std::size_t gk = link.import_begin + k, g = n_owned + gk;
-      store.x[g] = get(p) + box.image_shift(ghost_image_[gk]);
-      store.v[g] = get(p + 3) + box.image_velocity_shift(ghost_image_[gk]);
-      store.omega[g] = get(p + 6);
-    }
+    core::unpack_fields(store, forward_fields_, store.n_owned() + link.import_begin, link.import_count,
+                        recv_buffer_[q].data());
+    shift_ghosts(store, box, forward_fields_, link.import_begin, link.import_begin + link.import_count);
   }
 }
 
@@ -360,53 +375,44 @@ void HaloExchange::reverse(core::ParticleStore& store) {
 }
 
 void HaloExchange::begin_reverse(core::ParticleStore& store) {
-  const std::size_t n_owned = store.n_owned();
+  constexpr std::size_t per_ghost = core::bytes_per_particle(kReverseFields);
   pending_.clear();
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
     if (link.rank == rank_) continue;
-    recv_buffer_[q].resize(link.export_index.size() * kReverseDoubles);
+    recv_buffer_[q].resize(link.export_index.size() * per_ghost);
     pending_.emplace_back();
-    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_DOUBLE, link.rank, kTagReverse,
-              comm_, &pending_.back());
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_BYTE, link.rank, kTagReverse, comm_,
+              &pending_.back());
   }
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
     if (link.rank == rank_) continue;
     auto& b = send_buffer_[q];
-    b.resize(link.import_count * kReverseDoubles);
-    double* p = b.data();
-    for (std::size_t k = 0; k < link.import_count; ++k) {
-      const std::size_t g = n_owned + link.import_begin + k;
-      const Vec3 fields[2] = {store.force[g], store.torque[g]};
-      for (const Vec3& f : fields) *p++ = f.x, *p++ = f.y, *p++ = f.z;
-    }
+    b.resize(link.import_count * per_ghost);
+    const std::size_t first = store.n_owned() + link.import_begin;
+    core::pack_fields(
+        store, kReverseFields, link.import_count, [&](std::size_t m) { return first + m; }, b.data());
     pending_.emplace_back();
-    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_DOUBLE, link.rank, kTagReverse, comm_, &pending_.back());
+    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_BYTE, link.rank, kTagReverse, comm_, &pending_.back());
   }
 }
 
 void HaloExchange::end_reverse(core::ParticleStore& store) {
-  const std::size_t n_owned = store.n_owned();
   // Periodic self-images first (no message): their sources are owned here.
   for (const Link& link : links_) {
     if (link.rank != rank_) continue;
-    for (std::size_t k = 0; k < link.import_count; ++k) {
-      const std::size_t g = n_owned + link.import_begin + k, src = link.export_index[k];
-      store.force[src] += store.force[g];
-      store.torque[src] += store.torque[g];
-    }
+    core::add_local_fields(store, kReverseFields, store.n_owned() + link.import_begin, link.import_count,
+                           [&](std::size_t m) { return link.export_index[m]; });
   }
   MPI_Waitall(static_cast<int>(pending_.size()), pending_.data(), MPI_STATUSES_IGNORE);
   pending_.clear();
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
     if (link.rank == rank_) continue;
-    for (std::size_t k = 0; k < link.export_index.size(); ++k) {
-      const double* p = recv_buffer_[q].data() + k * kReverseDoubles;
-      store.force[link.export_index[k]] += get(p);
-      store.torque[link.export_index[k]] += get(p + 3);
-    }
+    core::add_fields(
+        store, kReverseFields, link.export_index.size(), [&](std::size_t m) { return link.export_index[m]; },
+        recv_buffer_[q].data());
   }
 }
 
@@ -417,13 +423,13 @@ void HaloExchange::exchange_sized(const std::vector<std::size_t>& incoming, int 
     if (links_[q].rank == rank_) continue;  // nothing of this kind goes to a rank's own images
     recv_buffer_[q].resize(incoming[q]);
     requests.emplace_back();
-    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming[q]), MPI_DOUBLE, links_[q].rank, tag, comm_,
+    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(incoming[q]), MPI_BYTE, links_[q].rank, tag, comm_,
               &requests.back());
   }
   for (std::size_t q = 0; q < links_.size(); ++q) {
     if (links_[q].rank == rank_) continue;
     requests.emplace_back();
-    MPI_Isend(send_buffer_[q].data(), static_cast<int>(send_buffer_[q].size()), MPI_DOUBLE, links_[q].rank, tag, comm_,
+    MPI_Isend(send_buffer_[q].data(), static_cast<int>(send_buffer_[q].size()), MPI_BYTE, links_[q].rank, tag, comm_,
               &requests.back());
   }
   MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
@@ -453,29 +459,34 @@ std::vector<core::Exchange::IncomingShare> HaloExchange::plan_pair_results(
     if (links_[q].rank == rank_) throw std::logic_error("pair result for a local ghost sent as remote");
     links_[q].results_out.push_back(e);
   }
-  // First the counts (one double per link), then the records.
-  for (std::size_t q = 0; q < links_.size(); ++q)
-    send_buffer_[q].assign(1, static_cast<double>(links_[q].results_out.size()));
-  exchange_sized(std::vector<std::size_t>(links_.size(), 1), kTagPlan);
+  // First the counts (one integer per link), then the records (position in the export list, partner id).
+  for (std::size_t q = 0; q < links_.size(); ++q) {
+    send_buffer_[q].clear();
+    put(send_buffer_[q], static_cast<std::uint64_t>(links_[q].results_out.size()));
+  }
+  exchange_sized(std::vector<std::size_t>(links_.size(), sizeof(std::uint64_t)), kTagPlan);
+  constexpr std::size_t kRecord = sizeof(std::uint64_t) + sizeof(std::int64_t);
   std::vector<std::size_t> incoming(links_.size());
   for (std::size_t q = 0; q < links_.size(); ++q) {
-    links_[q].results_in = links_[q].rank == rank_ ? 0 : static_cast<std::size_t>(recv_buffer_[q][0]);
-    incoming[q] = 2 * links_[q].results_in;
+    const std::byte* count = recv_buffer_[q].data();
+    links_[q].results_in = links_[q].rank == rank_ ? 0 : static_cast<std::size_t>(get<std::uint64_t>(count));
+    incoming[q] = kRecord * links_[q].results_in;
     send_buffer_[q].clear();
+    if (links_[q].rank == rank_) continue;
     for (const std::uint32_t e : links_[q].results_out) {
-      send_buffer_[q].push_back(static_cast<double>(outgoing[e].first - links_[q].import_begin));
-      send_buffer_[q].push_back(static_cast<double>(outgoing[e].second));
+      put(send_buffer_[q], static_cast<std::uint64_t>(outgoing[e].first - links_[q].import_begin));
+      put(send_buffer_[q], outgoing[e].second);
     }
-    if (links_[q].rank == rank_) send_buffer_[q].clear();
   }
   exchange_sized(incoming, kTagPlan);
   std::vector<IncomingShare> shares;
   for (std::size_t q = 0; q < links_.size(); ++q) {
     if (links_[q].rank == rank_) continue;
+    const std::byte* p = recv_buffer_[q].data();
     for (std::size_t m = 0; m < links_[q].results_in; ++m) {
-      const auto export_position = static_cast<std::size_t>(recv_buffer_[q][2 * m]);
-      shares.push_back(
-          {links_[q].export_index.at(export_position), static_cast<std::int64_t>(recv_buffer_[q][2 * m + 1])});
+      const auto export_position = static_cast<std::size_t>(get<std::uint64_t>(p));
+      const auto partner_id = get<std::int64_t>(p);
+      shares.push_back({links_[q].export_index.at(export_position), partner_id});
     }
   }
   return shares;
@@ -491,15 +502,16 @@ void HaloExchange::exchange_pair_results(const std::vector<Vec3>& out_force, con
       put(b, out_force[e]);
       put(b, out_arm[e]);
     }
-    incoming[q] = 6 * links_[q].results_in;
+    incoming[q] = 2 * sizeof(Vec3) * links_[q].results_in;
   }
   exchange_sized(incoming, kTagResults);
   std::size_t m = 0;
   for (std::size_t q = 0; q < links_.size(); ++q) {
     if (links_[q].rank == rank_) continue;
+    const std::byte* p = recv_buffer_[q].data();
     for (std::size_t k = 0; k < links_[q].results_in; ++k, ++m) {
-      in_force[m] = get(recv_buffer_[q].data() + 6 * k);
-      in_arm[m] = get(recv_buffer_[q].data() + 6 * k + 3);
+      in_force[m] = get<Vec3>(p);
+      in_arm[m] = get<Vec3>(p);
     }
   }
 }
@@ -507,7 +519,7 @@ void HaloExchange::exchange_pair_results(const std::vector<Vec3>& out_force, con
 std::size_t HaloExchange::forward_bytes() const {
   std::size_t n = 0;
   for (const auto& link : links_)
-    if (link.rank != rank_) n += link.export_index.size() * kForwardDoubles * sizeof(double);
+    if (link.rank != rank_) n += link.export_index.size() * core::bytes_per_particle(forward_fields_);
   return n;
 }
 
@@ -537,32 +549,13 @@ std::int64_t HaloExchange::sum_all(std::int64_t value) {
 }
 
 std::vector<core::ParticleState> gather_particles(MPI_Comm comm, const std::vector<core::ParticleState>& local) {
-  int rank = 0, size = 1;
-  MPI_Comm_rank(comm, &rank);
-  MPI_Comm_size(comm, &size);
-  std::vector<double> send;
-  send.reserve(local.size() * 11);
-  for (const auto& p : local) {
-    send.insert(send.end(), {static_cast<double>(p.id), p.diameter});
-    put(send, p.position);
-    put(send, p.velocity);
-    put(send, p.omega);
-  }
-  const int count = static_cast<int>(send.size());
-  std::vector<int> counts(static_cast<std::size_t>(size)), displ(static_cast<std::size_t>(size));
-  MPI_Gather(&count, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, comm);
-  int total = 0;
-  for (std::size_t r = 0; r < counts.size(); ++r) {
-    displ[r] = total;
-    total += counts[r];
-  }
-  std::vector<double> all(rank == 0 ? static_cast<std::size_t>(total) : 0);
-  MPI_Gatherv(send.data(), count, MPI_DOUBLE, all.data(), counts.data(), displ.data(), MPI_DOUBLE, 0, comm);
-  std::vector<core::ParticleState> out;
-  for (std::size_t k = 0; k + 11 <= all.size(); k += 11) {
-    out.push_back(
-        {static_cast<std::int64_t>(all[k]), all[k + 1], get(&all[k + 2]), get(&all[k + 5]), get(&all[k + 8])});
-  }
+  // ParticleState records as their own bytes (the id an integer), gathered in rank order.
+  static_assert(std::is_trivially_copyable_v<core::ParticleState>);
+  std::vector<std::byte> mine(local.size() * sizeof(core::ParticleState));
+  if (!local.empty()) std::memcpy(mine.data(), local.data(), mine.size());
+  const Blocks all = gather_blocks(comm, mine, 0);
+  std::vector<core::ParticleState> out(all.bytes.size() / sizeof(core::ParticleState));
+  if (!out.empty()) std::memcpy(static_cast<void*>(out.data()), all.bytes.data(), all.bytes.size());
   return out;
 }
 

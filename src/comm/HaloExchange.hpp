@@ -15,11 +15,13 @@
 #include <mpi.h>
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <memory>
 #include <vector>
 
 #include "comm/Decomposition.hpp"
+#include "comm/VariableExchange.hpp"
 #include "core/Exchange.hpp"
 
 namespace rheodem::comm {
@@ -58,8 +60,8 @@ class HaloExchange final : public core::Exchange {
                std::span<const std::int64_t> work = {}) override;
   bool owns(const core::Vec3& x, const core::Box& box) const override;
   void build_halo(core::ParticleStore& store, const core::Box& box, double margin) override;
-  void forward(core::ParticleStore& store, const core::Box& box) override;
-  void begin_forward(core::ParticleStore& store, const core::Box& box) override;
+  void forward(core::ParticleStore& store, const core::Box& box, core::FieldSet fields) override;
+  void begin_forward(core::ParticleStore& store, const core::Box& box, core::FieldSet fields) override;
   void end_forward(core::ParticleStore& store, const core::Box& box) override;
   void progress() override;
   void reverse(core::ParticleStore& store) override;
@@ -79,7 +81,8 @@ class HaloExchange final : public core::Exchange {
   void exchange_pair_results(const std::vector<core::Vec3>& out_force, const std::vector<core::Vec3>& out_arm,
                              core::Vec3* in_force, core::Vec3* in_arm) override;
 
-  /// Bytes and messages sent per forward exchange (for the scaling benchmarks).
+  /// Bytes (of the fields the last forward exchange carried) and messages sent per forward exchange (for the
+  /// scaling benchmarks).
   std::size_t forward_bytes() const;
   std::size_t forward_messages() const;
 
@@ -92,9 +95,33 @@ class HaloExchange final : public core::Exchange {
     std::vector<std::uint32_t> results_out;          // outgoing pair results to it (indices into `outgoing`)
     std::size_t results_in = 0;                      // pair results it sends us each step
   };
-  void exchange_buffers(std::size_t doubles_per_export, std::size_t doubles_per_import, bool reverse_direction);
-  /// One message each way per remote link: send_buffer_[q] out, recv_buffer_[q] (resized to incoming[q]) in.
+  using Exports = std::vector<std::vector<std::pair<std::uint32_t, core::Int3>>>;  // per rank: (source, image)
+  /// One message each way per remote link: send_buffer_[q] out, recv_buffer_[q] (resized to incoming[q] bytes) in.
   void exchange_sized(const std::vector<std::size_t>& incoming, int tag);
+
+  // migrate, in stages
+  /// METIS: the first partition, and every rebalance_every rebuilds a load check that may re-partition.
+  void check_balance(const core::ParticleStore& store, const core::Box& box, std::span<const std::int64_t> work);
+  /// Per rank, the block of the owned particles leaving for it and the history entries they carry (erased from
+  /// `history`); `keep` gets the indices of those staying.
+  std::vector<std::vector<std::byte>> pack_leaving(const core::ParticleStore& store, const core::Box& box,
+                                                   core::ContactHistoryMap& history,
+                                                   std::vector<std::size_t>& keep) const;
+  void unpack_arrivals(core::ParticleStore& store, core::ContactHistoryMap& history, const Blocks& incoming) const;
+
+  // build_halo, in stages
+  /// The halo width in fractional units per axis; throws when the box is too small for it.
+  static core::Vec3 halo_width(const core::Box& box, double margin);
+  /// Every (owned source, image) within the widened region of each rank.
+  Exports find_exports(const core::ParticleStore& store, const core::Box& box, const core::Vec3& w) const;
+  /// The links (ranks with exports either way) and their import ranges; returns the ghost count.
+  std::size_t make_links(const Exports& exports);
+  /// Sends the halo-build fields and images, fills the ghost range and the ghost plan.
+  void fill_ghosts(core::ParticleStore& store, const core::Box& box, std::size_t n_ghost);
+  /// Adds each ghost's image shift (H n to x, the Lees–Edwards n_y γ̇ L_y to v) for ghost indices [begin, end),
+  /// to whichever of x and v `fields` holds.
+  void shift_ghosts(core::ParticleStore& store, const core::Box& box, core::FieldSet fields, std::size_t begin,
+                    std::size_t end) const;
   std::size_t link_of_ghost(std::size_t k) const;
 
   void repartition(const core::ParticleStore& store, const core::Box& box, std::span<const std::int64_t> work);
@@ -109,9 +136,10 @@ class HaloExchange final : public core::Exchange {
   std::vector<Link> links_;
   std::vector<std::int64_t> ghost_source_;  // local source index, or −1 when the source is on another rank
   std::vector<core::Int3> ghost_image_;
-  std::vector<MPI_Request> pending_;  // a forward exchange in flight
+  std::vector<MPI_Request> pending_;   // a forward exchange in flight
+  core::FieldSet forward_fields_ = 0;  // what the forward exchange in flight (or the last one) carries
   // message buffers, reused: per link, outgoing and incoming
-  std::vector<std::vector<double>> send_buffer_, recv_buffer_;
+  std::vector<std::vector<std::byte>> send_buffer_, recv_buffer_;
 };
 
 /// Gathers every rank's particles on rank 0 (others get an empty vector). Collective.

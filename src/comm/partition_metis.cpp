@@ -5,6 +5,7 @@
 #include <string>
 
 #include "comm/CellDecomposition.hpp"
+#include "core/CellGrid.hpp"
 
 namespace rheodem::comm {
 
@@ -13,11 +14,10 @@ std::vector<int> partition_cells_metis(const std::array<int, 3>& cells, const st
   const idx_t n = static_cast<idx_t>(cells[0]) * cells[1] * cells[2];
   if (static_cast<std::size_t>(n) != weight.size()) throw std::invalid_argument("cell weights of the wrong size");
   if (parts == 1) return std::vector<int>(weight.size(), 0);
-  auto index = [&](int x, int y, int z) {
-    x = (x + cells[0]) % cells[0];
-    y = (y + cells[1]) % cells[1];
-    z = (z + cells[2]) % cells[2];
-    return static_cast<idx_t>((z * cells[1] + y) * cells[0] + x);
+  const core::CellGrid grid{cells};
+  auto index = [&](int x, int y, int z) {  // periodic neighbours
+    return static_cast<idx_t>(
+        grid.index((x + cells[0]) % cells[0], (y + cells[1]) % cells[1], (z + cells[2]) % cells[2]));
   };
   std::vector<idx_t> xadj(1, 0), adjncy, adjwgt, vwgt(weight.size());
   for (std::size_t v = 0; v < weight.size(); ++v) vwgt[v] = static_cast<idx_t>(weight[v] + 1);

@@ -36,14 +36,15 @@ class Exchange {
   /// `margin` of this rank's region, each tagged with its integer image offset.
   virtual void build_halo(ParticleStore& store, const Box& box, double margin) = 0;
 
-  /// Forward exchange: ghost x, v, ω from their sources, shifted by the image offset at the current tilt and
-  /// (for y images) by the Lees–Edwards velocity ±γ̇ Ly.
-  virtual void forward(ParticleStore& store, const Box& box) = 0;
+  /// Forward exchange: the ghost `fields` (a subset of the forward row of kParticleFields: x, v, ω, whichever the
+  /// scene's laws read) from their sources, x shifted by the image offset at the current tilt and v (for y images)
+  /// by the Lees–Edwards velocity ±γ̇ Ly.
+  virtual void forward(ParticleStore& store, const Box& box, FieldSet fields) = 0;
 
   /// forward() in two halves, so that pairs without ghost partners can be computed while the ghosts travel:
   /// begin posts the messages (and fills periodic self-images), end waits and fills the remote ghosts;
   /// progress lets messages in flight advance.
-  virtual void begin_forward(ParticleStore& store, const Box& box) = 0;
+  virtual void begin_forward(ParticleStore& store, const Box& box, FieldSet fields) = 0;
   virtual void end_forward(ParticleStore& store, const Box& box) = 0;
   virtual void progress() = 0;
 

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/Box.hpp"
+#include "core/CellGrid.hpp"
 #include "core/ParticleStore.hpp"
 
 namespace rheodem::core {
@@ -44,6 +45,13 @@ class NeighborList {
   static std::vector<std::size_t> spatial_order(const ParticleStore& store, const Box& box, double cell);
 
  private:
+  /// Bins owned + ghost particles into cells of fractional space at least `cutoff_max` wide (fills the cell list).
+  CellGrid bin_particles(const ParticleStore& store, const Box& box, double cutoff_max);
+  /// The half list: for each owned i, the partners j in the 27 cells around it with id_i < id_j within the cut-off.
+  void find_pairs(const ParticleStore& store, const CellGrid& grid, double h_out, double skin);
+  /// Where each row's ghost partners begin, and the rows that have any.
+  void split_ghost_partners();
+
   std::vector<std::uint32_t> offsets_;
   std::vector<std::uint32_t> neighbors_;
   std::vector<std::uint32_t> ghost_begin_;

@@ -54,6 +54,7 @@
 #include <string>
 #include <vector>
 
+#include "core/CellGrid.hpp"
 #include "core/Random.hpp"
 
 namespace rheodem::core {
@@ -313,51 +314,59 @@ class OverlapRelaxer {
   /// the images −n … n with n = ceil(cut / L), so that every image within the cut-off is found (a sphere's own images
   /// are left out: their forces cancel).
   void build_list() {
-    const std::size_t n = x_.size();
     for (auto& p : x_) {
       p.x = wrap_coordinate(p.x, lengths_.x);
       p.y = wrap_coordinate(p.y, lengths_.y);
       p.z = wrap_coordinate(p.z, lengths_.z);
     }
-    std::array<int, 3> cells{}, images{};  // images: stencil half-width in periodic images on a one-cell axis
+    choose_cells();
+    sort_by_cell();
+    find_pairs();
+  }
+
+  /// Cells per axis (no shorter than the list cut-off) or, on an axis shorter than three cut-offs, one cell searched
+  /// over the periodic images ±images[k]; and the shift of every image code.
+  void choose_cells() {
     for (int k = 0; k < 3; ++k) {
-      cells[k] = static_cast<int>(std::floor(lengths_[k] / list_cut_));
-      images[k] = 1;
-      if (cells[k] < 3) {
-        cells[k] = 1;
-        images[k] = static_cast<int>(std::ceil(list_cut_ / lengths_[k]));
-        if (images[k] > kMaxImages) {
+      cells_[k] = static_cast<int>(std::floor(lengths_[k] / list_cut_));
+      images_[k] = 1;
+      if (cells_[k] < 3) {
+        cells_[k] = 1;
+        images_[k] = static_cast<int>(std::ceil(list_cut_ / lengths_[k]));
+        if (images_[k] > kMaxImages) {
           throw std::invalid_argument("PackingSpec.aspect: box edge " + std::to_string(lengths_[k]) + " is below 1/" +
                                       std::to_string(kMaxImages) + " of the neighbour cut-off " +
                                       std::to_string(list_cut_) + "; use a less extreme aspect or more spheres");
         }
       }
     }
-    const std::array<int, 3> width{2 * images[0] + 1, 2 * images[1] + 1, 2 * images[2] + 1};
+    // Cells are z-fastest (the pair search merges consecutive z cells into one index range): the shared cell index
+    // with its axes given in the order z, y, x.
+    grid_ = CellGrid{{cells_[2], cells_[1], cells_[0]}};
+    const std::array<int, 3> width{2 * images_[0] + 1, 2 * images_[1] + 1, 2 * images_[2] + 1};
     list_.shifts.resize(static_cast<std::size_t>(width[0]) * static_cast<std::size_t>(width[1]) *
                         static_cast<std::size_t>(width[2]));
-    auto image_code = [&](int ix, int iy, int iz) {
-      return ((ix + images[0]) * width[1] + (iy + images[1])) * width[2] + (iz + images[2]);
-    };
-    for (int ix = -images[0]; ix <= images[0]; ++ix) {
-      for (int iy = -images[1]; iy <= images[1]; ++iy) {
-        for (int iz = -images[2]; iz <= images[2]; ++iz) {
+    for (int ix = -images_[0]; ix <= images_[0]; ++ix) {
+      for (int iy = -images_[1]; iy <= images_[1]; ++iy) {
+        for (int iz = -images_[2]; iz <= images_[2]; ++iz) {
           list_.shifts[static_cast<std::size_t>(image_code(ix, iy, iz))] = {ix * lengths_.x, iy * lengths_.y,
                                                                             iz * lengths_.z};
         }
       }
     }
-    const auto nx = static_cast<std::size_t>(cells[0]), ny = static_cast<std::size_t>(cells[1]),
-               nz = static_cast<std::size_t>(cells[2]);
-    auto cell_coord = [&](double value, int k) {
-      return std::min(static_cast<int>(value * cells[k] / lengths_[k]), cells[k] - 1);
-    };
-    auto cell_index = [&](int cx, int cy, int cz) {
-      return (static_cast<std::size_t>(cx) * ny + static_cast<std::size_t>(cy)) * nz + static_cast<std::size_t>(cz);
-    };
+  }
 
-    // Stable counting sort by cell.
-    cell_start_.assign(nx * ny * nz + 1, 0);
+  int image_code(int ix, int iy, int iz) const {
+    const int wy = 2 * images_[1] + 1, wz = 2 * images_[2] + 1;
+    return ((ix + images_[0]) * wy + (iy + images_[1])) * wz + (iz + images_[2]);
+  }
+  std::size_t cell_index(int cx, int cy, int cz) const { return grid_.index(cz, cy, cx); }
+
+  /// Stable counting sort of x, v, species and id by cell.
+  void sort_by_cell() {
+    const std::size_t n = x_.size();
+    auto cell_coord = [&](double value, int k) { return grid_.coordinate(value * cells_[k] / lengths_[k], 2 - k); };
+    cell_start_.assign(grid_.count() + 1, 0);
     owner_.resize(n);
     for (std::size_t i = 0; i < n; ++i) {
       owner_[i] = static_cast<std::uint32_t>(
@@ -381,50 +390,60 @@ class OverlapRelaxer {
     v_.swap(scratch_v_);
     species_.swap(scratch_species_);
     id_.swap(scratch_id_);
+  }
 
-    // Stencil along one axis from cell c: (neighbour cell, image) pairs.
-    struct Step {
-      int cell, image;
-    };
-    auto stencil = [&](int c, int k, std::array<Step, 2 * kMaxImages + 1>& out) {
-      std::size_t m = 0;
-      if (cells[k] == 1) {
-        for (int e = -images[k]; e <= images[k]; ++e) out[m++] = {0, e};
-      } else {
-        for (int a = -1; a <= 1; ++a) {
-          const int image = c + a < 0 ? -1 : (c + a >= cells[k] ? 1 : 0);
-          out[m++] = {c + a - image * cells[k], image};
+  // Stencil along one axis from cell c: (neighbour cell, image) pairs.
+  struct Step {
+    int cell, image;
+  };
+  using Stencil = std::array<Step, 2 * kMaxImages + 1>;
+  std::size_t stencil(int c, int k, Stencil& out) const {
+    std::size_t m = 0;
+    if (cells_[k] == 1) {
+      for (int e = -images_[k]; e <= images_[k]; ++e) out[m++] = {0, e};
+    } else {
+      for (int a = -1; a <= 1; ++a) {
+        const int image = c + a < 0 ? -1 : (c + a >= cells_[k] ? 1 : 0);
+        out[m++] = {c + a - image * cells_[k], image};
+      }
+    }
+    return m;
+  }
+
+  /// The index ranges (with their image code) of the cells in the stencil of cell (cx, cy, cz). Particles of a cell
+  /// are contiguous and cells are z-fastest, so consecutive z cells with the same image merge into one range, and
+  /// "j > i" is a range start.
+  void stencil_ranges(const Stencil& sx, std::size_t mx, const Stencil& sy, std::size_t my, const Stencil& sz,
+                      std::size_t mz) {
+    ranges_.clear();
+    for (std::size_t a = 0; a < mx; ++a) {
+      for (std::size_t b = 0; b < my; ++b) {
+        for (std::size_t c = 0; c < mz; ++c) {
+          const std::uint32_t begin = cell_start_[cell_index(sx[a].cell, sy[b].cell, sz[c].cell)];
+          const std::uint32_t end = cell_start_[cell_index(sx[a].cell, sy[b].cell, sz[c].cell) + 1];
+          const auto code = static_cast<std::uint16_t>(image_code(sx[a].image, sy[b].image, sz[c].image));
+          if (!ranges_.empty() && ranges_.back().end == begin && ranges_.back().code == code) {
+            ranges_.back().end = end;  // extend the previous range along z
+          } else {
+            ranges_.push_back({begin, end, code});
+          }
         }
       }
-      return m;
-    };
-    std::array<Step, 2 * kMaxImages + 1> sx{}, sy{}, sz{};
-    list_.start.assign(n + 1, 0);
+    }
+  }
+
+  /// The half list with per-type cut-offs contact + skin, cell by cell.
+  void find_pairs() {
+    Stencil sx{}, sy{}, sz{};
+    list_.start.assign(x_.size() + 1, 0);
     list_.nbr.clear();
     list_.tag.clear();
-    for (int cx = 0; cx < cells[0]; ++cx) {
+    for (int cx = 0; cx < cells_[0]; ++cx) {
       const std::size_t mx = stencil(cx, 0, sx);
-      for (int cy = 0; cy < cells[1]; ++cy) {
+      for (int cy = 0; cy < cells_[1]; ++cy) {
         const std::size_t my = stencil(cy, 1, sy);
-        for (int cz = 0; cz < cells[2]; ++cz) {
-          const std::size_t mz = stencil(cz, 2, sz);
-          // Particles of a cell are contiguous and cells are z-fastest, so consecutive z cells with the same image
-          // merge into one index range, and "j > i" is a range start.
-          ranges_.clear();
-          for (std::size_t a = 0; a < mx; ++a) {
-            for (std::size_t b = 0; b < my; ++b) {
-              for (std::size_t c = 0; c < mz; ++c) {
-                const std::uint32_t begin = cell_start_[cell_index(sx[a].cell, sy[b].cell, sz[c].cell)];
-                const std::uint32_t end = cell_start_[cell_index(sx[a].cell, sy[b].cell, sz[c].cell) + 1];
-                const auto code = static_cast<std::uint16_t>(image_code(sx[a].image, sy[b].image, sz[c].image));
-                if (!ranges_.empty() && ranges_.back().end == begin && ranges_.back().code == code) {
-                  ranges_.back().end = end;  // extend the previous range along z
-                } else {
-                  ranges_.push_back({begin, end, code});
-                }
-              }
-            }
-          }
+        for (int cz = 0; cz < cells_[2]; ++cz) {
+          stencil_ranges(sx, mx, sy, my, sz, stencil(cz, 2, sz));
           const std::size_t home = cell_index(cx, cy, cz);
           for (std::uint32_t i = cell_start_[home]; i < cell_start_[home + 1]; ++i) {
             const Vec3 xi = x_[i];
@@ -459,6 +478,8 @@ class OverlapRelaxer {
   std::vector<Vec3> scratch_v_;
   std::vector<std::uint8_t> scratch_species_;
   double skin_ = 0.0, max_step_ = 0.0, dt_max_ = 0.0, list_cut_ = 0.0;
+  std::array<int, 3> cells_{}, images_{};  // images_: stencil half-width in periodic images on a one-cell axis
+  CellGrid grid_;
   PairTable table_;
   VerletList list_;
 };

@@ -6,12 +6,18 @@
 //            each ghost knows its source and its integer image n, and its position is its source's plus H n.
 //   image  — for an owned particle, how many times it has been wrapped across each face (its unwrapped position is
 //            x + H·image at the current box); for a ghost, the offset from its source.
-// One contiguous array per field; ghosts hold x, v, ω, radius, id and accumulate f and τ that the reverse exchange
+// One contiguous array per field, declared once in the field table kParticleFields below, which also says which
+// transfer carries each field (halo build, forward, reverse, migration; checkpoint, gather and frames for the io
+// layer). The comm layer's packers are generated from it (core/FieldPack.hpp), so a new per-particle field is one
+// member here and one row there. Ghosts hold x, v, ω, radius, id and accumulate f and τ that the reverse exchange
 // returns to their owners.
 #pragma once
 
 #include <cstdint>
 #include <numbers>
+#include <string_view>
+#include <tuple>
+#include <utility>
 #include <vector>
 
 #include "core/Vec3.hpp"
@@ -43,11 +49,9 @@ struct ParticleStore {
   std::size_t size() const { return x.size(); }
   std::size_t n_ghost() const { return size() - n_owned_; }
 
-  /// Applies `f` to every per-particle array, so resize, permute and (later) pack stay in one place.
+  /// Applies `f` to every per-particle array (the rows of kParticleFields), so resize and permute stay generic.
   template <class F>
-  void for_each_field(F&& f) {
-    f(x), f(v), f(omega), f(force), f(torque), f(radius), f(inv_mass), f(inv_inertia), f(id), f(image);
-  }
+  void for_each_field(F&& f);
 
   /// Drops all ghosts.
   void clear_ghosts() { resize_all(n_owned_); }
@@ -69,21 +73,11 @@ struct ParticleStore {
     ++n_owned_;
   }
 
-  /// Appends an owned particle with its derived fields as they were on another rank (migration).
-  void add_owned_raw(const Vec3& x_, const Vec3& v_, const Vec3& w_, double radius_, double inv_mass_,
-                     double inv_inertia_, std::int64_t id_, const Int3& image_) {
+  /// Appends `count` owned particles with every field zero, to be filled by the caller (migration).
+  void append_owned(std::size_t count) {
     clear_ghosts();
-    x.push_back(x_);
-    v.push_back(v_);
-    omega.push_back(w_);
-    force.push_back({});
-    torque.push_back({});
-    radius.push_back(radius_);
-    inv_mass.push_back(inv_mass_);
-    inv_inertia.push_back(inv_inertia_);
-    id.push_back(id_);
-    image.push_back(image_);
-    ++n_owned_;
+    n_owned_ += count;
+    resize_all(n_owned_);
   }
 
   /// Keeps the owned particles at indices `keep` (in that order) and drops the rest and all ghosts.
@@ -110,5 +104,77 @@ struct ParticleStore {
   }
   std::size_t n_owned_ = 0;
 };
+
+/// The transfers that move per-particle fields between stores, ranks and files (a bit set).
+enum ParticleTransfer : unsigned {
+  kHaloBuild = 1u << 0,   ///< to a new ghost at a rebuild (its image offset comes from the halo plan instead)
+  kForward = 1u << 1,     ///< source → ghost every step, the subset the scene's laws read (forward_fields)
+  kReverse = 1u << 2,     ///< ghost → source every step, added
+  kMigrate = 1u << 3,     ///< an owned particle moving to another rank
+  kCheckpoint = 1u << 4,  ///< kept in a checkpoint (io/Checkpoint.cpp; radius as the diameter)
+  kGather = 1u << 5,      ///< in a gathered ParticleState (final and last good state; radius as the diameter)
+  kFrames = 1u << 6,      ///< written to the run file's trajectory frames (io/RunFile.cpp)
+};
+
+/// One per-particle field: its name, its array in the store and the transfers that carry it. The element type
+/// (Vec3, double, std::int64_t, Int3) travels as its own bytes: ids and images as integers.
+template <class T>
+struct ParticleField {
+  const char* name;
+  std::vector<T> ParticleStore::*data;
+  unsigned transfers;
+  using value_type = T;
+};
+
+/// The one declaration of the per-particle fields. Order is the wire order of every packed block.
+inline constexpr auto kParticleFields = std::tuple{
+    ParticleField<Vec3>{"x", &ParticleStore::x, kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames},
+    ParticleField<Vec3>{"v", &ParticleStore::v, kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames},
+    ParticleField<Vec3>{"omega", &ParticleStore::omega,
+                        kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames},
+    ParticleField<Vec3>{"force", &ParticleStore::force, kReverse | kCheckpoint | kFrames},
+    ParticleField<Vec3>{"torque", &ParticleStore::torque, kReverse | kCheckpoint},
+    ParticleField<double>{"radius", &ParticleStore::radius, kHaloBuild | kMigrate | kCheckpoint | kGather | kFrames},
+    ParticleField<double>{"inv_mass", &ParticleStore::inv_mass, kHaloBuild | kMigrate},
+    ParticleField<double>{"inv_inertia", &ParticleStore::inv_inertia, kHaloBuild | kMigrate},
+    ParticleField<std::int64_t>{"id", &ParticleStore::id, kHaloBuild | kMigrate | kCheckpoint | kGather | kFrames},
+    ParticleField<Int3>{"image", &ParticleStore::image, kMigrate | kCheckpoint | kFrames},
+};
+inline constexpr std::size_t kParticleFieldCount = std::tuple_size_v<decltype(kParticleFields)>;
+
+/// A set of fields, bit k for the k-th row of kParticleFields.
+using FieldSet = std::uint32_t;
+
+/// Calls f(field, k) for every row k of kParticleFields, in table order.
+template <class F>
+constexpr void for_each_particle_field(F&& f) {
+  [&]<std::size_t... K>(std::index_sequence<K...>) {
+    (f(std::get<K>(kParticleFields), K), ...);
+  }
+  (std::make_index_sequence<kParticleFieldCount>{});
+}
+
+/// The fields a transfer carries.
+constexpr FieldSet fields_of(unsigned transfer) {
+  FieldSet set = 0;
+  for_each_particle_field([&](const auto& field, std::size_t k) {
+    if (field.transfers & transfer) set |= FieldSet{1} << k;
+  });
+  return set;
+}
+
+/// The bit of the field named `name` (a compile-time error, or 0 at run time, for an unknown name).
+constexpr FieldSet field_bit(std::string_view name) {
+  FieldSet bit = 0;
+  for_each_particle_field([&](const auto& field, std::size_t k) {
+    if (std::string_view(field.name) == name) bit = FieldSet{1} << k;
+  });
+  return bit;
+}
+
+template <class F>
+void ParticleStore::for_each_field(F&& f) {
+  for_each_particle_field([&](const auto& field, std::size_t) { f(this->*field.data); });
+}
 
 }  // namespace rheodem::core

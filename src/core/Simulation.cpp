@@ -11,6 +11,24 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// A NaN reduced with max would be lost: it travels as +inf, which fails every check the same way.
+double not_nan(double v) {
+  return std::isnan(v) ? std::numeric_limits<double>::infinity() : v;
+}
+
+// The ghost fields the pair kernel reads (core/PairForces.cpp pair_kernel), refreshed by the forward exchange:
+// x always; v when a velocity-dependent force exists (the tangential contact history, §M5, or lubrication, §M6) or
+// the step writes pair records (v_i − v_j); ω when the relative surface velocity enters (friction, or tangential
+// lubrication from the surface velocity, §M4). The normal contact force reads x alone, and the kinetic stress only
+// owned velocities. A new ghost read in the kernel must be added here.
+FieldSet forward_fields(const SimulationParams& p, bool pair_records) {
+  FieldSet fields = field_bit("x");
+  if (p.contact.friction() || p.fluid.enabled() || pair_records) fields |= field_bit("v");
+  if (p.contact.friction() || (p.fluid.tangential_enabled() && p.fluid.surface_velocity)) fields |= field_bit("omega");
+  return fields;
+}
+static_assert((fields_of(kForward) & (field_bit("x") | field_bit("v") | field_bit("omega"))) == fields_of(kForward));
+
 // Share of the interior rows computed while the forward exchange is in flight; the rest hides the reverse one.
 constexpr double kForwardShare = 0.4;
 
@@ -386,98 +404,24 @@ void Simulation::check_overlap(double global_max_overlap, bool initial) const {
 
 void Simulation::step() {
   const bool sampling = params_.sample_every > 0 && (step_ + 1) % static_cast<std::int64_t>(params_.sample_every) == 0;
-  const double half_dt = 0.5 * params_.dt;
-  const std::size_t n = store_.n_owned();
-  bool flipped = false;
-  double max_disp2 = 0.0;
-  std::size_t worst = 0;
-  {
-    ScopedTimer timer(timers_.integrate);
-    for (std::size_t i = 0; i < n; ++i) {
-      store_.v[i] += (half_dt * store_.inv_mass[i]) * store_.force[i];
-      store_.omega[i] += (half_dt * store_.inv_inertia[i]) * store_.torque[i];
-    }
-    // Displacements are measured against the reference carried by the affine flow of the box before any flip
-    // (a flip changes fractional coordinates, not positions, and forces a rebuild anyway).
-    const Box affine = box_.advanced(params_.dt);
-    flipped = box_.advance(params_.dt);
-    for (std::size_t i = 0; i < n; ++i) {
-      store_.x[i] += params_.dt * store_.v[i];
-      const double d2 = norm2(store_.x[i] - affine.from_fractional(reference_fractional_[i]));
-      if (!(d2 <= max_disp2)) {  // also catches NaN
-        max_disp2 = d2;
-        worst = i;
-      }
-    }
-  }
+  const Drift drift = kick_and_drift();
   ++step_;
-
-  // One reduction per step carries the rebuild criterion, the largest displacement and the last step's largest
-  // overlap, so every rank takes the same decisions and stops together.
-  const double local_disp = std::sqrt(max_disp2);
-  const double affine = std::abs(box_.total_strain() - reference_strain_) * list_cutoff();
-  const auto sanitize = [](double v) { return std::isnan(v) ? std::numeric_limits<double>::infinity() : v; };
-  double reduced[5] = {sanitize(2.0 * local_disp + affine), sanitize(local_disp),
-                       sanitize(force_stats_.max_overlap_fraction), posted_.stop ? 1.0 : 0.0,
-                       posted_.checkpoint ? 1.0 : 0.0};
-  {
-    ScopedTimer timer(timers_.comm);
-    exchange_.max_all(reduced);
-  }
-  agreed_ = {reduced[3] > 0.0, reduced[4] > 0.0};
-  posted_ = {};
-  const double criterion = reduced[0], max_disp = reduced[1];
-  check_overlap(reduced[2]);
-  if (pending_good_) {  // the state saved at the end of the last rebuild step has now passed its overlap check
-    std::swap(last_good_, pending_.particles);
-    last_good_box_ = pending_.box;
-    last_good_step_ = pending_.step;
-    pending_good_ = false;
-  }
-  if (!std::isfinite(max_disp) || max_disp > params_.skin) {
-    const bool here = sanitize(local_disp) == max_disp;
-    std::ostringstream msg;
-    msg << "unstable at step " << step_ << ": ";
-    if (here) {
-      msg << "particle " << store_.id[worst] << " moved " << local_disp << " d since the last neighbour-list build "
-          << "(velocity " << store_.v[worst].x << ", " << store_.v[worst].y << ", " << store_.v[worst].z << "), ";
-    } else {
-      msg << "a particle moved " << max_disp << " d since the last neighbour-list build, ";
-    }
-    msg << "more than the skin " << params_.skin << " in one step or not finite; the time step (dt = " << params_.dt
-        << ") is likely too large";
-    throw InstabilityError(msg.str(), here);
-  }
-  const bool rebuilding = flipped || criterion > params_.skin;
-  if (flipped) {
+  const double criterion = agree_on_step(drift);
+  const bool rebuilding = drift.flipped || criterion > params_.skin;
+  if (drift.flipped) {
     // Keep unwrapped positions x + H·image: the flip changed a2 by ∓a1, so each y crossing now counts ±1 in x.
     const std::int32_t sign = params_.shear_rate > 0.0 ? 1 : -1;
-    for (std::size_t i = 0; i < n; ++i) store_.image[i].x += sign * store_.image[i].y;
+    for (std::size_t i = 0; i < store_.n_owned(); ++i) store_.image[i].x += sign * store_.image[i].y;
   }
   if (rebuilding) {
     rebuild();
     compute_forces(sampling, HistoryUpdate::Advance);
-  } else if (exchange_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
-    {
-      ScopedTimer timer(timers_.comm);
-      exchange_.forward(store_, box_);
-    }
-    compute_forces(sampling, HistoryUpdate::Advance);
   } else {
-    {
-      ScopedTimer timer(timers_.comm);
-      exchange_.begin_forward(store_, box_);
-    }
-    compute_forces(sampling, HistoryUpdate::Advance, true);
+    forward_and_compute_forces(sampling);
   }
-
   {
     ScopedTimer timer(timers_.integrate);
-    // Migration in rebuild() may have changed the owned set: kick what is owned now.
-    for (std::size_t i = 0; i < store_.n_owned(); ++i) {
-      store_.v[i] += (half_dt * store_.inv_mass[i]) * store_.force[i];
-      store_.omega[i] += (half_dt * store_.inv_inertia[i]) * store_.torque[i];
-    }
+    kick();  // migration in rebuild() may have changed the owned set: kick what is owned now
   }
   if (sampling) sample();
   record_pairs_ = false;  // a request for a step that did not sample (no tally) lapses with it
@@ -489,6 +433,95 @@ void Simulation::step() {
     pending_.step = step_;
     pending_good_ = true;
   }
+}
+
+void Simulation::kick() {
+  // v += (dt/2) F/m, ω += (dt/2) τ/I (velocity Verlet, docs/model.md §M8).
+  const double half_dt = 0.5 * params_.dt;
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) {
+    store_.v[i] += (half_dt * store_.inv_mass[i]) * store_.force[i];
+    store_.omega[i] += (half_dt * store_.inv_inertia[i]) * store_.torque[i];
+  }
+}
+
+Simulation::Drift Simulation::kick_and_drift() {
+  ScopedTimer timer(timers_.integrate);
+  kick();
+  // Displacements are measured against the reference carried by the affine flow of the box before any flip
+  // (a flip changes fractional coordinates, not positions, and forces a rebuild anyway).
+  const Box affine = box_.advanced(params_.dt);
+  Drift drift;
+  drift.flipped = box_.advance(params_.dt);
+  double max_disp2 = 0.0;
+  for (std::size_t i = 0; i < store_.n_owned(); ++i) {
+    store_.x[i] += params_.dt * store_.v[i];
+    const double d2 = norm2(store_.x[i] - affine.from_fractional(reference_fractional_[i]));
+    if (!(d2 <= max_disp2)) {  // also catches NaN
+      max_disp2 = d2;
+      drift.worst = i;
+    }
+  }
+  drift.max_displacement = std::sqrt(max_disp2);
+  return drift;
+}
+
+double Simulation::agree_on_step(const Drift& drift) {
+  // One reduction per step carries the rebuild criterion, the largest displacement and the last step's largest
+  // overlap, so every rank takes the same decisions and stops together.
+  const double local_disp = drift.max_displacement;
+  const double affine = std::abs(box_.total_strain() - reference_strain_) * list_cutoff();
+  double reduced[5] = {not_nan(2.0 * local_disp + affine), not_nan(local_disp),
+                       not_nan(force_stats_.max_overlap_fraction), posted_.stop ? 1.0 : 0.0,
+                       posted_.checkpoint ? 1.0 : 0.0};
+  {
+    ScopedTimer timer(timers_.comm);
+    exchange_.max_all(reduced);
+  }
+  agreed_ = {reduced[3] > 0.0, reduced[4] > 0.0};
+  posted_ = {};
+  check_overlap(reduced[2]);
+  if (pending_good_) {  // the state saved at the end of the last rebuild step has now passed its overlap check
+    std::swap(last_good_, pending_.particles);
+    last_good_box_ = pending_.box;
+    last_good_step_ = pending_.step;
+    pending_good_ = false;
+  }
+  check_displacement(drift, reduced[1]);
+  return reduced[0];
+}
+
+void Simulation::check_displacement(const Drift& drift, double global_max_displacement) const {
+  if (std::isfinite(global_max_displacement) && global_max_displacement <= params_.skin) return;
+  const bool here = not_nan(drift.max_displacement) == global_max_displacement;
+  std::ostringstream msg;
+  msg << "unstable at step " << step_ << ": ";
+  if (here) {
+    const Vec3& v = store_.v[drift.worst];
+    msg << "particle " << store_.id[drift.worst] << " moved " << drift.max_displacement
+        << " d since the last neighbour-list build (velocity " << v.x << ", " << v.y << ", " << v.z << "), ";
+  } else {
+    msg << "a particle moved " << global_max_displacement << " d since the last neighbour-list build, ";
+  }
+  msg << "more than the skin " << params_.skin << " in one step or not finite; the time step (dt = " << params_.dt
+      << ") is likely too large";
+  throw InstabilityError(msg.str(), here);
+}
+
+void Simulation::forward_and_compute_forces(bool sampling) {
+  const FieldSet fields = forward_fields(params_, sampling && record_pairs_);
+  if (exchange_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
+    {
+      ScopedTimer timer(timers_.comm);
+      exchange_.forward(store_, box_, fields);
+    }
+    compute_forces(sampling, HistoryUpdate::Advance);
+    return;
+  }
+  {
+    ScopedTimer timer(timers_.comm);
+    exchange_.begin_forward(store_, box_, fields);
+  }
+  compute_forces(sampling, HistoryUpdate::Advance, true);
 }
 
 void Simulation::sample() {

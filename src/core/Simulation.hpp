@@ -139,6 +139,25 @@ class Simulation {
   Vec3 owned_momentum() const;
 
  private:
+  /// What the first half of a step measured: whether the box flipped, and the largest displacement since the last
+  /// list build on this rank (NaN-safe: a NaN is the largest) and whose it is.
+  struct Drift {
+    bool flipped = false;
+    double max_displacement = 0.0;
+    std::size_t worst = 0;
+  };
+  /// Half kick with the last forces, box advance, drift (docs/model.md §M8).
+  Drift kick_and_drift();
+  /// Half kick of the owned particles with the current forces.
+  void kick();
+  /// The step's one reduction (rebuild criterion, displacement, last overlap, requests) and the stability checks
+  /// on it; returns the global rebuild criterion 2 max|Δx| + |Δγ| r_list.
+  double agree_on_step(const Drift& drift);
+  /// Throws InstabilityError if some particle moved more than the skin (or a non-finite distance) since the last
+  /// build; the rank holding it names it.
+  void check_displacement(const Drift& drift, double global_max_displacement) const;
+  /// A step without rebuild: the forward exchange (overlapped with the interior pairs on many ranks), then forces.
+  void forward_and_compute_forces(bool sampling);
   void rebuild();
   /// The part of a rebuild that depends only on the owned particles, their order and the box: halo plan, list,
   /// contact history in list order, gather plan and the skin reference.
