@@ -10,6 +10,7 @@
 #include <numbers>
 
 #include "TestSupport.hpp"
+#include "comm/CellDecomposition.hpp"
 #include "core/CellGrid.hpp"
 #include "core/FieldPack.hpp"
 #include "core/Packing.hpp"
@@ -398,4 +399,41 @@ TEST_CASE("the cell index: truncation clamped into the grid, x fastest", "[engin
   CHECK(grid.coordinate(4.0, 0) == 3);  // a point rounded onto the upper face
   CHECK(grid.index(1, 2, 1) == (1 * 3 + 2) * 4 + 1);
   CHECK(grid.cell_of({0.99, 0.0, 0.5}) == grid.index(3, 0, 1));
+}
+
+TEST_CASE("a decomposition's neighbour ranks are symmetric and hold every rank a halo can reach", "[engine][halo]") {
+  // Every rank a periodic image of a point owned by r reaches (for_each_rank_near, as build_halo asks it) must be
+  // among r's neighbour ranks, and the relation must be symmetric: the two sides of a link exchange counts.
+  std::vector<int> table(6 * 5 * 4);
+  core::Random rng(5);
+  for (auto& r : table) r = static_cast<int>(rng.uniform(0, 5));
+  const comm::CartesianDecomposition grid({3, 2, 2}), slabs({5, 1, 1});
+  const comm::CellDecomposition cells({6, 5, 4}, table);
+  struct Case {
+    const comm::Decomposition* decomposition;
+    int ranks;
+    Vec3 w;
+  };
+  for (const Case& c : {Case{&grid, 12, {0.1, 0.2, 0.3}}, Case{&slabs, 5, {0.45, 0.1, 0.1}},
+                        Case{&slabs, 5, {0.05, 0.1, 0.1}}, Case{&cells, 5, {0.1, 0.2, 0.05}}}) {
+    std::vector<std::vector<int>> near(static_cast<std::size_t>(c.ranks));
+    for (int r = 0; r < c.ranks; ++r) near[static_cast<std::size_t>(r)] = c.decomposition->neighbour_ranks(r, c.w);
+    for (int r = 0; r < c.ranks; ++r)
+      for (const int q : near[static_cast<std::size_t>(r)])
+        CHECK(
+            std::binary_search(near[static_cast<std::size_t>(q)].begin(), near[static_cast<std::size_t>(q)].end(), r));
+    int missing = 0;
+    for (int k = 0; k < 20000; ++k) {
+      const Vec3 s{rng.uniform(0, 1), rng.uniform(0, 1), rng.uniform(0, 1)};
+      const auto& mine = near[static_cast<std::size_t>(c.decomposition->owner(s))];
+      for (int nz = -1; nz <= 1; ++nz)
+        for (int ny = -1; ny <= 1; ++ny)
+          for (int nx = -1; nx <= 1; ++nx)
+            c.decomposition->for_each_rank_near(s + Vec3{double(nx), double(ny), double(nz)}, c.w, [&](int q) {
+              missing += !std::binary_search(mine.begin(), mine.end(), q);
+            });
+    }
+    CHECK(missing == 0);
+  }
+  CHECK(slabs.neighbour_ranks(2, {0.05, 0.1, 0.1}) == std::vector<int>{1, 2, 3});
 }

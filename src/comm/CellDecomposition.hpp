@@ -41,6 +41,11 @@ class CellDecomposition final : public Decomposition {
     for (const int r : seen_) visit(r);
   }
 
+  std::vector<int> neighbour_ranks(int rank, const core::Vec3& w) const override {
+    return ranks_within_reach(
+        core::CellGrid{cells_}, [&](std::size_t cell) { return rank_of_cell_[cell]; }, rank, w);
+  }
+
  private:
   std::array<int, 3> cells_;
   std::vector<int> rank_of_cell_;

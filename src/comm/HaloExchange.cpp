@@ -17,7 +17,7 @@ using core::Int3;
 using core::Vec3;
 
 namespace {
-constexpr int kTagForward = 101, kTagReverse = 102, kTagPlan = 103, kTagResults = 104;
+constexpr int kTagForward = 101, kTagReverse = 102, kTagPlan = 103, kTagResults = 104, kTagCounts = 105;
 // The blocks each transfer packs, generated from the field table (core/ParticleStore.hpp).
 constexpr core::FieldSet kHaloBuildFields = core::fields_of(core::kHaloBuild);
 constexpr core::FieldSet kReverseFields = core::fields_of(core::kReverse);
@@ -194,7 +194,8 @@ void HaloExchange::unpack_arrivals(core::ParticleStore& store, core::ContactHist
 
 void HaloExchange::build_halo(core::ParticleStore& store, const core::Box& box, double margin) {
   store.clear_ghosts();
-  const std::size_t n_ghost = make_links(find_exports(store, box, halo_width(box, margin)));
+  const Vec3 w = halo_width(box, margin);
+  const std::size_t n_ghost = make_links(find_exports(store, box, w), decomposition_->neighbour_ranks(rank_, w));
   fill_ghosts(store, box, n_ghost);
 }
 
@@ -239,13 +240,33 @@ HaloExchange::Exports HaloExchange::find_exports(const core::ParticleStore& stor
   return exports;
 }
 
-std::size_t HaloExchange::make_links(const Exports& exports) {
-  std::vector<int> send_counts(exports.size()), recv_counts(exports.size());
-  for (std::size_t r = 0; r < exports.size(); ++r) send_counts[r] = static_cast<int>(exports[r].size());
-  MPI_Alltoall(send_counts.data(), 1, MPI_INT, recv_counts.data(), 1, MPI_INT, comm_);
+std::size_t HaloExchange::make_links(const Exports& exports, const std::vector<int>& neighbours) {
+  // Export counts go to the decomposition's neighbour ranks only (each side lists the other), one message each way.
+  std::vector<std::uint64_t> send_counts(exports.size(), 0), recv_counts(exports.size(), 0);
+  for (std::size_t r = 0; r < exports.size(); ++r) {
+    send_counts[r] = exports[r].size();
+    if (send_counts[r] > 0 && !std::binary_search(neighbours.begin(), neighbours.end(), static_cast<int>(r)))
+      throw std::logic_error("halo: an export to rank " + std::to_string(r) + ", not a neighbour of rank " +
+                             std::to_string(rank_) + " in the decomposition");
+  }
+  std::vector<MPI_Request> requests;
+  requests.reserve(2 * neighbours.size());
+  for (const int r : neighbours) {
+    if (r == rank_) continue;
+    requests.emplace_back();
+    MPI_Irecv(&recv_counts[static_cast<std::size_t>(r)], 1, MPI_UINT64_T, r, kTagCounts, comm_, &requests.back());
+  }
+  for (const int r : neighbours) {
+    if (r == rank_) continue;
+    requests.emplace_back();
+    MPI_Isend(&send_counts[static_cast<std::size_t>(r)], 1, MPI_UINT64_T, r, kTagCounts, comm_, &requests.back());
+  }
+  MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
+  recv_counts[static_cast<std::size_t>(rank_)] = send_counts[static_cast<std::size_t>(rank_)];
   links_.clear();
   std::size_t n_ghost = 0;
-  for (std::size_t r = 0; r < exports.size(); ++r) {
+  for (const int rank : neighbours) {
+    const auto r = static_cast<std::size_t>(rank);
     if (send_counts[r] == 0 && recv_counts[r] == 0) continue;
     Link link;
     link.rank = static_cast<int>(r);

@@ -114,8 +114,9 @@ class HaloExchange final : public core::Exchange {
   static core::Vec3 halo_width(const core::Box& box, double margin);
   /// Every (owned source, image) within the widened region of each rank.
   Exports find_exports(const core::ParticleStore& store, const core::Box& box, const core::Vec3& w) const;
-  /// The links (ranks with exports either way) and their import ranges; returns the ghost count.
-  std::size_t make_links(const Exports& exports);
+  /// The links (the decomposition's neighbour ranks with exports either way) and their import ranges; returns the
+  /// ghost count.
+  std::size_t make_links(const Exports& exports, const std::vector<int>& neighbours);
   /// Sends the halo-build fields and images, fills the ghost range and the ghost plan.
   void fill_ghosts(core::ParticleStore& store, const core::Box& box, std::size_t n_ghost);
   /// Adds each ghost's image shift (H n to x, the Lees–Edwards n_y γ̇ L_y to v) for ghost indices [begin, end),
