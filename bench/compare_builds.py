@@ -19,7 +19,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def run(exe, scene, sets, out, ranks=1):
     launcher = ["bash", os.path.join(ROOT, "scripts", "mpirun.sh"), "-n", str(ranks)] if ranks > 1 else []
-    cmd = launcher + [exe, "run", scene, "--out", out, "--set", "run.progress_seconds=0"] + sum([["--set", s] for s in sets], [])
+    cmd = launcher + [exe, "run", scene, "--out", out, "--overwrite", "--set", "run.progress_seconds=0"]
+    cmd += sum([["--set", s] for s in sets], [])
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:
         sys.exit(f"{' '.join(cmd)}\n{r.stderr}")

@@ -338,6 +338,21 @@ void HaloExchange::shift_ghosts(core::ParticleStore& store, const core::Box& box
       store.v[n_owned + gk] = store.v[n_owned + gk] + box.image_velocity_shift(ghost_image_[gk]);
 }
 
+void HaloExchange::copy_self_images(core::ParticleStore& store, const core::Box& box, core::FieldSet fields,
+                                    const Link& link) const {
+  // x and v copied with their image shifts in one pass each (the step's hottest copy on one rank), the rest as is.
+  const std::size_t first = store.n_owned() + link.import_begin;
+  core::copy_fields(store, fields & ~(kPositionBit | kVelocityBit), first, link.import_count,
+                    [&](std::size_t m) { return link.export_index[m]; });
+  const Int3* image = ghost_image_.data() + link.import_begin;
+  if (fields & kPositionBit)
+    for (std::size_t k = 0; k < link.import_count; ++k)
+      store.x[first + k] = store.x[link.export_index[k]] + box.image_shift(image[k]);
+  if (fields & kVelocityBit)
+    for (std::size_t k = 0; k < link.import_count; ++k)
+      store.v[first + k] = store.v[link.export_index[k]] + box.image_velocity_shift(image[k]);
+}
+
 void HaloExchange::forward(core::ParticleStore& store, const core::Box& box, core::FieldSet fields) {
   begin_forward(store, box, fields);
   end_forward(store, box);
@@ -350,9 +365,7 @@ void HaloExchange::begin_forward(core::ParticleStore& store, const core::Box& bo
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const Link& link = links_[q];
     if (link.rank == rank_) {  // periodic self-images: direct copies, no buffers
-      core::copy_fields(store, fields, store.n_owned() + link.import_begin, link.import_count,
-                        [&](std::size_t m) { return link.export_index[m]; });
-      shift_ghosts(store, box, fields, link.import_begin, link.import_begin + link.import_count);
+      copy_self_images(store, box, fields, link);
       continue;
     }
     recv_buffer_[q].resize(link.import_count * per_ghost);

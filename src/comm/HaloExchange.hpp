@@ -123,6 +123,9 @@ class HaloExchange final : public core::Exchange {
   /// to whichever of x and v `fields` holds.
   void shift_ghosts(core::ParticleStore& store, const core::Box& box, core::FieldSet fields, std::size_t begin,
                     std::size_t end) const;
+  /// The forward exchange of the periodic self-images of `link` (this rank's own): copies, shifted.
+  void copy_self_images(core::ParticleStore& store, const core::Box& box, core::FieldSet fields,
+                        const Link& link) const;
   std::size_t link_of_ghost(std::size_t k) const;
 
   void repartition(const core::ParticleStore& store, const core::Box& box, std::span<const std::int64_t> work);
