@@ -2,6 +2,7 @@
 #include <array>
 #include <catch2/catch.hpp>
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -9,6 +10,9 @@
 #include <numbers>
 
 #include "TestSupport.hpp"
+#include "comm/CellDecomposition.hpp"
+#include "core/CellGrid.hpp"
+#include "core/FieldPack.hpp"
 #include "core/Packing.hpp"
 #include "core/Random.hpp"
 #include "io/ParticleCsv.hpp"
@@ -333,4 +337,103 @@ TEST_CASE("deterministic summation: trajectories do not depend on the particles'
   }
   CHECK(identical == a.size());  // bit for bit
   CHECK(worst_plain < 1e-8);     // and the same physics as the accumulating kernel (round-off apart)
+}
+
+TEST_CASE("the field table's packers: a block round-trips bit for bit, ids beyond 2^53 exact", "[engine][fields]") {
+  // A double holds integers exactly only up to 2^53: these ids would come back rounded if they travelled as doubles.
+  constexpr std::int64_t kBig = (std::int64_t{1} << 60) + 1;
+  core::ParticleStore from;
+  for (int k = 0; k < 5; ++k) {
+    from.add_owned(test::particle(kBig + 2 * k, 1.0 + 0.1 * k, {0.1 * k, -0.3, 1e-17 * k}, {k * 0.25, -0.0, 3.0}));
+    from.image[static_cast<std::size_t>(k)] = {k, -k, 2};
+    from.force[static_cast<std::size_t>(k)] = {1.0 / 3.0, -k * 1e300, 0.0};
+  }
+  const core::FieldSet all = (core::FieldSet{1} << core::kParticleFieldCount) - 1;
+  REQUIRE(core::bytes_per_particle(all) ==
+          5 * sizeof(Vec3) + 3 * sizeof(double) + sizeof(std::int64_t) + sizeof(core::Int3));
+  const std::vector<std::uint32_t> order{3, 0, 4};
+  std::vector<std::byte> block(order.size() * core::bytes_per_particle(all));
+  std::byte* end = core::pack_fields(
+      from, all, order.size(), [&](std::size_t m) { return order[m]; }, block.data());
+  CHECK(end == block.data() + block.size());
+
+  core::ParticleStore to;
+  to.append_owned(order.size());
+  CHECK(core::unpack_fields(to, all, 0, order.size(), block.data()) == block.data() + block.size());
+  for (std::size_t m = 0; m < order.size(); ++m) {
+    const std::size_t i = order[m];
+    CHECK(to.id[m] == from.id[i]);
+    CHECK(std::memcmp(&to.x[m], &from.x[i], sizeof(Vec3)) == 0);
+    CHECK(std::memcmp(&to.v[m], &from.v[i], sizeof(Vec3)) == 0);  // −0.0 kept
+    CHECK(std::memcmp(&to.force[m], &from.force[i], sizeof(Vec3)) == 0);
+    CHECK(to.radius[m] == from.radius[i]);
+    CHECK(to.inv_mass[m] == from.inv_mass[i]);
+    CHECK(to.image[m] == from.image[i]);
+  }
+  CHECK(to.id[0] == kBig + 6);
+
+  // The transfers carry what the engine relies on: migration keeps every state the step needs, the halo build
+  // what the pair kernel reads, the reverse exchange the forces.
+  CHECK(core::fields_of(core::kMigrate) == (all & ~(core::field_bit("force") | core::field_bit("torque"))));
+  CHECK(core::fields_of(core::kReverse) == (core::field_bit("force") | core::field_bit("torque")));
+  CHECK(core::fields_of(core::kForward) == (core::field_bit("x") | core::field_bit("v") | core::field_bit("omega")));
+  CHECK((core::fields_of(core::kHaloBuild) & core::field_bit("radius")) != 0);
+  CHECK(core::field_bit("no such field") == 0);
+
+  // The reverse exchange's add: ghost forces into their sources, in order.
+  const std::vector<std::uint32_t> targets{1, 1};
+  std::vector<std::byte> forces(2 * core::bytes_per_particle(core::fields_of(core::kReverse)));
+  core::pack_fields(
+      from, core::fields_of(core::kReverse), 2, [](std::size_t m) { return m + 2; }, forces.data());
+  const Vec3 before = from.force[1];
+  core::add_fields(
+      from, core::fields_of(core::kReverse), 2, [&](std::size_t m) { return targets[m]; }, forces.data());
+  CHECK(from.force[1].y == (before.y + from.force[2].y) + from.force[3].y);
+}
+
+TEST_CASE("the cell index: truncation clamped into the grid, x fastest", "[engine][cells]") {
+  const core::CellGrid grid{{4, 3, 2}};
+  CHECK(grid.count() == 24);
+  CHECK(grid.coordinate(-1e-12 * 4, 0) == 0);  // a hair below the lower face
+  CHECK(grid.coordinate(3.999999, 0) == 3);
+  CHECK(grid.coordinate(4.0, 0) == 3);  // a point rounded onto the upper face
+  CHECK(grid.index(1, 2, 1) == (1 * 3 + 2) * 4 + 1);
+  CHECK(grid.cell_of({0.99, 0.0, 0.5}) == grid.index(3, 0, 1));
+}
+
+TEST_CASE("a decomposition's neighbour ranks are symmetric and hold every rank a halo can reach", "[engine][halo]") {
+  // Every rank a periodic image of a point owned by r reaches (for_each_rank_near, as build_halo asks it) must be
+  // among r's neighbour ranks, and the relation must be symmetric: the two sides of a link exchange counts.
+  std::vector<int> table(6 * 5 * 4);
+  core::Random rng(5);
+  for (auto& r : table) r = static_cast<int>(rng.uniform(0, 5));
+  const comm::CartesianDecomposition grid({3, 2, 2}), slabs({5, 1, 1});
+  const comm::CellDecomposition cells({6, 5, 4}, table);
+  struct Case {
+    const comm::Decomposition* decomposition;
+    int ranks;
+    Vec3 w;
+  };
+  for (const Case& c : {Case{&grid, 12, {0.1, 0.2, 0.3}}, Case{&slabs, 5, {0.45, 0.1, 0.1}},
+                        Case{&slabs, 5, {0.05, 0.1, 0.1}}, Case{&cells, 5, {0.1, 0.2, 0.05}}}) {
+    std::vector<std::vector<int>> near(static_cast<std::size_t>(c.ranks));
+    for (int r = 0; r < c.ranks; ++r) near[static_cast<std::size_t>(r)] = c.decomposition->neighbour_ranks(r, c.w);
+    for (int r = 0; r < c.ranks; ++r)
+      for (const int q : near[static_cast<std::size_t>(r)])
+        CHECK(
+            std::binary_search(near[static_cast<std::size_t>(q)].begin(), near[static_cast<std::size_t>(q)].end(), r));
+    int missing = 0;
+    for (int k = 0; k < 20000; ++k) {
+      const Vec3 s{rng.uniform(0, 1), rng.uniform(0, 1), rng.uniform(0, 1)};
+      const auto& mine = near[static_cast<std::size_t>(c.decomposition->owner(s))];
+      for (int nz = -1; nz <= 1; ++nz)
+        for (int ny = -1; ny <= 1; ++ny)
+          for (int nx = -1; nx <= 1; ++nx)
+            c.decomposition->for_each_rank_near(s + Vec3{double(nx), double(ny), double(nz)}, c.w, [&](int q) {
+              missing += !std::binary_search(mine.begin(), mine.end(), q);
+            });
+    }
+    CHECK(missing == 0);
+  }
+  CHECK(slabs.neighbour_ranks(2, {0.05, 0.1, 0.1}) == std::vector<int>{1, 2, 3});
 }
