@@ -14,6 +14,7 @@
 // r_list), so no pair can come within the interaction range unlisted.
 #pragma once
 
+#include <array>
 #include <chrono>
 #include <cstdint>
 #include <optional>
@@ -43,6 +44,20 @@ struct EnergySample {
     return dissipation_lubrication_normal + dissipation_lubrication_tangential + dissipation_sliding;
   }
   double energy() const { return kinetic_translational + kinetic_rotational + elastic_normal + elastic_tangential; }
+
+  /// The terms in one fixed order (as the checkpoint and run.h5's observables/energy store them).
+  static constexpr std::size_t kTerms = 8;
+  std::array<double, kTerms> terms() const {
+    return {power_in,
+            dissipation_lubrication_normal,
+            dissipation_lubrication_tangential,
+            dissipation_sliding,
+            kinetic_translational,
+            kinetic_rotational,
+            elastic_normal,
+            elastic_tangential};
+  }
+  static EnergySample from_terms(const double* t) { return {t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7]}; }
 };
 
 /// Stress (Eq. 3) by source at one sampling step, already reduced over ranks and divided by −V, and the energy terms.

@@ -20,7 +20,7 @@ namespace {
 #endif
 
 // time, strain, σ^C (9), σ^F (9), σ^V (9), contacts, lubricated, the energy terms (8, in EnergySample order)
-constexpr std::size_t kSampleWidth = 39;
+constexpr std::size_t kSampleWidth = 31 + core::EnergySample::kTerms;
 
 std::vector<double> box_record(const core::BoxState& b) {
   return {
@@ -210,16 +210,8 @@ void write_stress_samples(hid_t file, const std::vector<core::StressSample>& sam
     std::copy(x.kinetic.t.begin(), x.kinetic.t.end(), out + 20);
     out[29] = static_cast<double>(x.contacts);
     out[30] = static_cast<double>(x.lubricated);
-    const core::EnergySample& e = x.energy;
-    const double energy[8] = {e.power_in,
-                              e.dissipation_lubrication_normal,
-                              e.dissipation_lubrication_tangential,
-                              e.dissipation_sliding,
-                              e.kinetic_translational,
-                              e.kinetic_rotational,
-                              e.elastic_normal,
-                              e.elastic_tangential};
-    std::copy(std::begin(energy), std::end(energy), out + 31);
+    const auto energy = x.energy.terms();
+    std::copy(energy.begin(), energy.end(), out + 31);
   }
   const h5::Handle group = h5::create_group(file, "stress_samples");
   h5::write_rows(group, "step", H5T_STD_I64LE, {s}, 0, root ? s : 0, sample_step.data(), H5T_NATIVE_INT64, true);
@@ -447,10 +439,7 @@ std::vector<core::StressSample> read_stress_samples(hid_t file) {
     std::copy(in + 20, in + 29, x.kinetic.t.begin());
     x.contacts = static_cast<std::int64_t>(in[29]);
     x.lubricated = static_cast<std::int64_t>(in[30]);
-    core::EnergySample& e = x.energy;
-    e.power_in = in[31], e.dissipation_lubrication_normal = in[32], e.dissipation_lubrication_tangential = in[33];
-    e.dissipation_sliding = in[34], e.kinetic_translational = in[35], e.kinetic_rotational = in[36];
-    e.elastic_normal = in[37], e.elastic_tangential = in[38];
+    x.energy = core::EnergySample::from_terms(in + 31);
     out.push_back(x);
   }
   return out;

@@ -446,17 +446,9 @@ void RunFile::write_observables(std::span<const core::StressSample> samples) {
     strain_.value.append(&s.strain, 0, one, H5T_NATIVE_DOUBLE);
     contacts_.value.append(&s.contacts, 0, one, H5T_NATIVE_INT64);
     lubricated_.value.append(&s.lubricated, 0, one, H5T_NATIVE_INT64);
-    const core::EnergySample& e = s.energy;
-    const double energy[8] = {e.power_in,
-                              e.dissipation_lubrication_normal,
-                              e.dissipation_lubrication_tangential,
-                              e.dissipation_sliding,
-                              e.kinetic_translational,
-                              e.kinetic_rotational,
-                              e.elastic_normal,
-                              e.elastic_tangential};
+    const auto energy = s.energy.terms();
     append_time(energy_, s.step, s.time);
-    energy_.value.append(energy, 0, rank_ == 0 ? 8 : 0, H5T_NATIVE_DOUBLE);
+    energy_.value.append(energy.data(), 0, rank_ == 0 ? energy.size() : 0, H5T_NATIVE_DOUBLE);
   }
 }
 
