@@ -3,7 +3,7 @@
 
 Usage:
     /usr/bin/python3 scripts/fit_model.py FLOW_CURVE.csv --out DIR [--bootstrap N] [--seed S] [--min-points N]
-        [--purity F] [--plateau-rates N] [--plateau-slope S] [--mu-max-rate R] [--no-fluid] [--quiet]
+        [--purity F] [--hard-rate R] [--divergence-phi-c X] [--plateau-rates N] [--plateau-slope S] [--mu-max-rate R] [--no-fluid] [--quiet]
 
 FLOW_CURVE.csv is the table of `rheodem collect` (one row per state point; layout in scripts/regime_model.py).
 Columns used: phi, gammadot_hat, eta_hat (required); pressure, pressure_err (the pressure fit); pressure_fluid,
@@ -24,7 +24,12 @@ What it fits, each with an uncertainty:
     --mu-max-rate, 0.1: the paper excludes higher rates), all four >= 0 so that mu(K) rises with K;
  3. the divergence exponents of P (Fig. 7): log-log slopes of P/(eta_hat gammadot) (viscous) and P/gammadot^2
     (inertial) against phi_c - phi and of P (quasistatic) against phi - phi_c, at the fitted phi_c, over points
-    where that term carries >= --purity (0.9) of P (the paper's St = 0.1 and St = 10 sets qualify);
+    where that term carries >= --purity (0.9) of P (the paper's St = 0.1 and St = 10 sets qualify); and, as the
+    paper's Fig. 7 draws them, directly at fixed Stokes number: the rows at St = 0.1 (viscous) and St = 10
+    (inertial) with gammadot_hat <= --hard-rate (1e-3: hard particles) below phi_c by more than twice its error,
+    at the phi_c of the pressure
+    divergence (route b, else the model fit; --divergence-phi-c X: at X) and at that phi_c -+ its error (the exponent moves with phi_c) — this
+    needs no model, so the purity rule's re-classification after each refit cannot drop a set;
  4. phi_c by the paper's routes: (a) the plateau: the lowest phi from which on sigma_xy at the smallest
     --plateau-rates (3) rates of each series scales with gammadot_hat with a slope below --plateau-slope (0.5),
     phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence: the three sets of 3. fitted
@@ -356,6 +361,40 @@ def divergence_exponents(sets, phi_c, min_points):
     return out
 
 
+FIXED_ST_SETS = {"viscous": (0.1, "P/(eta_hat gammadot_hat)", "beta_f_hard"),
+                 "inertial": (10.0, "P/gammadot_hat^2", "beta_c_hard")}
+
+
+def fixed_st_divergence(data, phi_c, phi_c_err, hard_rate, min_points):
+    """The Fig. 7 slopes at fixed St (see FIXED_ST_SETS): log-log slope of the scaled pressure against phi_c - phi
+    over the hard (gammadot_hat <= hard_rate) rows at that St, at phi_c and at phi_c -+ phi_c_err. Rows closer to
+    phi_c than 2 phi_c_err are left out: their distance from phi_c, the abscissa, is not known to a factor 2."""
+    st = data.rate / data.eta
+    margin = 2.0 * phi_c_err if phi_c_err and math.isfinite(phi_c_err) else 0.0
+    out = {}
+    for name, (st0, label, parameter) in FIXED_ST_SETS.items():
+        scaled = data.P / (data.eta * data.rate) if name == "viscous" else data.P / data.rate ** 2
+        rows = data.P_rows & (np.abs(st / st0 - 1.0) < 0.01) & (data.rate <= hard_rate) & (data.phi < phi_c - margin)
+        entry = {"St": st0, "scaled_pressure": label, "against": "phi_c - phi", "estimates": parameter,
+                 "phi_c": phi_c, "phi_c_margin": margin, "points": int(np.count_nonzero(rows)),
+                 "phi_values": len(np.unique(data.phi[rows]))}
+        if entry["points"] < max(3, min_points - 1) or entry["phi_values"] < 2:
+            entry["status"] = (f"not fitted: {entry['points']} hard point(s) at St = {st0:g} at "
+                               f"{entry['phi_values']} phi below phi_c (need >= {max(3, min_points - 1)} at >= 2 phi)")
+            out[name] = entry
+            continue
+        x, y, rel = data.phi[rows], scaled[rows], data.P_rel[rows]
+        b, sb, a, sa, red = weighted_line(np.log(phi_c - x), np.log(y), rel)
+        entry.update({"status": "fitted", "exponent": b, "stderr": sb, "prefactor": math.exp(a),
+                      "prefactor_stderr": math.exp(a) * sa, "chi2_reduced": red, "phi_range": [float(x.min()),
+                                                                                             float(x.max())]})
+        if margin > 0:
+            entry["exponent_at_phi_c_minus_err"] = weighted_line(np.log(phi_c - phi_c_err - x), np.log(y), rel)[0]
+            entry["exponent_at_phi_c_plus_err"] = weighted_line(np.log(phi_c + phi_c_err - x), np.log(y), rel)[0]
+        out[name] = entry
+    return out
+
+
 def phi_c_from_divergence(sets, phi_c0, min_points):
     """Route (b): the sets of Fig. 7 fitted together, log y = log A_s + beta_s log|phi - phi_c|, phi_c shared."""
     used = {n: s for n, s in sets.items() if s[0].size >= max(3, min_points - 1) and len(np.unique(s[0])) >= 2}
@@ -536,6 +575,16 @@ def derived_rows(result):
     for name, e in result["divergence"].items():
         rows.append((f"divergence exponent, {name} ({e['scaled_pressure']} vs {e['against']})",
                      rm.TABLE1[e["estimates"]], e.get("exponent"), e.get("stderr"), e["status"]))
+    for name, e in result["divergence_fixed_st"].items():
+        status = e["status"]
+        if "exponent_at_phi_c_minus_err" in e:
+            status += (f" at phi_c = {e['phi_c']:.4g}, {e['points']} points at {e['phi_values']} phi "
+                       f"{e['phi_range'][0]:g}-{e['phi_range'][1]:g}; {e['exponent_at_phi_c_minus_err']:.3g} / "
+                       f"{e['exponent_at_phi_c_plus_err']:.3g} at phi_c -/+ its error")
+        elif status == "fitted":
+            status += f" at phi_c = {e['phi_c']:.4g}, {e['points']} points at {e['phi_values']} phi"
+        rows.append((f"divergence exponent at St = {e['St']:g}, {name} ({e['scaled_pressure']} vs {e['against']})",
+                     rm.TABLE1[e["estimates"]], e.get("exponent"), e.get("stderr"), status))
     for name, e in result["rate_exponents"].items():
         rows.append((f"shear-rate exponent of sigma_xy, {name}", e["expected"], e.get("exponent"), e.get("stderr"),
                      e["status"]))
@@ -589,7 +638,8 @@ def json_document(result):
                                                    "residual_counts")},
            "terms": pf["status"], "regime_points": result["regime_points"],
            "bootstrap": result["bootstrap"], "mu_fit": {k: v for k, v in mu.items()},
-           "divergence": result["divergence"], "rate_exponents": result["rate_exponents"],
+           "divergence": result["divergence"], "divergence_fixed_st": result["divergence_fixed_st"],
+           "rate_exponents": result["rate_exponents"],
            "phi_c_routes": result["phi_c_routes"], "notes": result["notes"]}
     return json.dumps(clean(doc), indent=1, allow_nan=False) + "\n"
 
@@ -620,12 +670,18 @@ def run(args):
               "plateau": phi_c_from_plateau(used, sigma, srows, srel, args.plateau_rates, args.plateau_slope),
               "pressure_divergence": phi_c_from_divergence(sets, params["phi_c"], args.min_points),
               "xi": phi_c_from_xi(used) if rm.has_values(used, "xi") else {"status": "not fitted: no xi column"}}
+    route_b = routes["pressure_divergence"]
+    phi_c, phi_c_err = ((route_b["value"], route_b["stderr"]) if route_b["status"] == "fitted"
+                        else (params["phi_c"], pf["stderr"].get("phi_c")))
+    if args.divergence_phi_c is not None:
+        phi_c, phi_c_err = args.divergence_phi_c, None
     return {"source": args.table, "rows": table["_rows"],
             "excluded_unsteady": int(np.count_nonzero(~steady)), "pressure": pf,
             "regime_points": {r: int(np.count_nonzero(regime == r)) for r in rm.REGIMES},
             "bootstrap": {"samples": done, "failed": failed, "seed": args.seed},
             "mu": fit_mu(used, args.mu_max_rate, args.min_points, args.bootstrap, rng, notes),
             "divergence": divergence_exponents(sets, params["phi_c"], args.min_points),
+            "divergence_fixed_st": fixed_st_divergence(data, phi_c, phi_c_err, args.hard_rate, args.min_points),
             "rate_exponents": rate_exponents(used, regime, sigma, srows, srel),
             "phi_c_routes": routes, "notes": notes}
 
@@ -653,6 +709,10 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=12345)
     parser.add_argument("--min-points", type=int, default=4, help="points a term's regime needs (default 4)")
     parser.add_argument("--purity", type=float, default=0.9, help="share of P for the divergence sets (0.9)")
+    parser.add_argument("--hard-rate", type=float, default=1e-3,
+                        help="largest gammadot_hat of the fixed-St divergence sets (1e-3)")
+    parser.add_argument("--divergence-phi-c", type=float, default=None, metavar="X",
+                        help="phi_c of the fixed-St divergence slopes (default: the pressure-divergence route's)")
     parser.add_argument("--plateau-rates", type=int, default=3, help="smallest rates per series (3)")
     parser.add_argument("--plateau-slope", type=float, default=0.5, help="slope below which sigma is flat (0.5)")
     parser.add_argument("--mu-max-rate", type=float, default=0.1, help="largest gammadot_hat in the mu(K) fit")

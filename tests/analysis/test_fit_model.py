@@ -13,9 +13,11 @@
      1, 2 and 0; model_fit.json read back by `rheodem model --params` gives the refit model;
   2. phi_c in another gap (0.575, between 0.57 and 0.58 while Table 1 starts in (0.58, 0.59)): found within 3 sigma;
   3. unsteady rows (steady_realisations = 0, pressures x 10) are left out and counted: same fit as without them;
-  4. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
+  4. the fixed-St divergence slopes (Fig. 7) on pure power laws recovered within 3 sigma; the soft decoys and the
+     rows above phi_c left out (and, with the hard-rate cut lifted, the decoys spoil the slope);
+  5. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
      and still exits 0 with a readable model_fit.json;
-  5. malformed tables (missing column, text in a number column, extra field, empty file, repeated column, only
+  6. malformed tables (missing column, text in a number column, extra field, empty file, repeated column, only
      unsteady rows): exit 2, one line 'fit_model.py: error: ...' naming the file, no traceback, nothing written.
 Prints the recovered-vs-true table. Exit status 1 with a list of failures otherwise.
 """
@@ -267,6 +269,43 @@ def case_too_few():
             fail("3 rows: the parameters should be Table 1's")
 
 
+def case_fixed_st():
+    """The Fig. 7 slopes at fixed St on pure power laws (viscous at St = 0.1, inertial at St = 10, hard rates) with
+    decoys the route must leave out: soft St = 10 rows (gammadot_hat = 0.0215) whose P is 10x the law, and rows
+    above phi_c. With --hard-rate 0.1 the soft decoys enter and the inertial slope must miss."""
+    header = next(csv.reader(open(os.path.join(WORK, "recovery_flow_curve.csv"), newline="")))
+    rng = np.random.default_rng(7)
+    phi_c, laws = 0.585, {"viscous": (0.05, -2.2, 2.15e-3, 2.15e-4), "inertial": (0.02, -1.8, 5e-5, 5e-4)}
+    rows = []
+    for name, (a, beta, eta, rate) in laws.items():
+        for phi in (0.48, 0.50, 0.52, 0.54, 0.56, 0.57, 0.58, 0.60, 0.62):
+            scale = eta * rate if name == "viscous" else rate ** 2
+            p = a * scale * abs(phi_c - phi) ** beta * (1 + NOISE * rng.standard_normal())
+            rows.append((phi, rate, eta, p))
+            if name == "inertial" and phi < phi_c:  # the soft decoy at the same St
+                rows.append((phi, 0.0215, 2.15e-3, 10 * a * 0.0215 ** 2 * (phi_c - phi) ** beta))
+    path = os.path.join(WORK, "fixed_st_flow_curve.csv")
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=header)
+        w.writeheader()
+        for k, (phi, rate, eta, p) in enumerate(rows):
+            w.writerow({**{c: "" for c in header}, "run": f"r{k}", "phi": phi, "gammadot_hat": rate, "eta_hat": eta,
+                        "St": rate / eta, "N": 2000, "realisations": 3, "steady_realisations": 3, "pressure": p,
+                        "pressure_err": NOISE * p})
+    for extra, must_recover in ((["--hard-rate", "1e-3"], True), (["--hard-rate", "0.1"], False)):
+        out = os.path.join(WORK, "fixed_st_fit" + extra[1])
+        if not check_ok(fit(path, out, "--divergence-phi-c", str(phi_c), *extra, bootstrap=0), "fixed St"):
+            return
+        doc = load_fit(out)["divergence_fixed_st"]
+        for name, (_, beta, _, _) in laws.items():
+            e = doc[name]
+            ok = e["status"] == "fitted" and within(e["exponent"], beta, e["stderr"]) and e["points"] == 7
+            if must_recover and not ok:
+                fail(f"fixed St {extra}: {name} slope {e.get('exponent')} ± {e.get('stderr')}, true {beta}: {e}")
+            if not must_recover and name == "inertial" and ok:
+                fail(f"fixed St {extra}: the soft decoys entered but the inertial slope still fits: {e}")
+
+
 def case_malformed():
     good = os.path.join(WORK, "recovery_flow_curve.csv")
     with open(good) as f:
@@ -316,6 +355,7 @@ if __name__ == "__main__":
     case_other_gap()
     case_unsteady()
     case_too_few()
+    case_fixed_st()
     case_malformed()
     if failures:
         print(f"\n{len(failures)} failure(s):")
