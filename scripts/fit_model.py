@@ -24,7 +24,8 @@ What it fits, each with an uncertainty:
     --mu-max-rate, 0.1: the paper excludes higher rates), all four >= 0 so that mu(K) rises with K;
  3. the divergence exponents of P (Fig. 7): log-log slopes of P/(eta_hat gammadot) (viscous) and P/gammadot^2
     (inertial) against phi_c - phi and of P (quasistatic) against phi - phi_c, at the fitted phi_c, over points
-    where that term carries >= --purity (0.9) of P (the paper's St = 0.1 and St = 10 sets qualify); and, as the
+    where that term carries >= --purity (0.9) of P and gammadot_hat <= --hard-rate (1e-3: hard particles; the
+    paper's St = 0.1 and St = 10 sets qualify); and, as the
     paper's Fig. 7 draws them, directly at fixed Stokes number: the rows at St = 0.1 (viscous) and St = 10
     (inertial) with gammadot_hat <= --hard-rate (1e-3: hard particles) below phi_c by more than twice its error,
     at the phi_c of the pressure
@@ -327,8 +328,9 @@ DIVERGENCE_SETS = {  # name -> (term that must carry P, scaled pressure, side, p
 }
 
 
-def divergence_sets(data, params, purity):
-    """The points of each set of Fig. 7 (see DIVERGENCE_SETS) as (phi, scaled P, relative error)."""
+def divergence_sets(data, params, purity, hard_rate):
+    """The points of each set of Fig. 7 (see DIVERGENCE_SETS) as (phi, scaled P, relative error): hard particles
+    (gammadot_hat <= hard_rate) only, since a soft point's P carries the soft terms' share whatever the purity."""
     terms = rm.pressure_terms(data.phi, data.rate, data.eta, params)
     shares = rm.term_shares(terms)
     regime = rm.classify(data.phi, data.rate, data.eta, params, terms)
@@ -336,7 +338,8 @@ def divergence_sets(data, params, purity):
     sets = {}
     for name, (term, _, _, _) in DIVERGENCE_SETS.items():
         with np.errstate(invalid="ignore"):
-            rows = data.P_rows & (regime == name) & (shares[term] >= purity) & np.isfinite(scaled[name])
+            rows = (data.P_rows & (regime == name) & (shares[term] >= purity) & (data.rate <= hard_rate)
+                    & np.isfinite(scaled[name]))
         sets[name] = (data.phi[rows], scaled[name][rows], data.P_rel[rows])
     return sets
 
@@ -664,7 +667,7 @@ def run(args):
     params = pf["params"]
     regime = rm.classify(used["phi"], used["gammadot_hat"], used["eta_hat"], params)
     sigma, srows, srel = sigma_arrays(used, notes)
-    sets = divergence_sets(data, params, args.purity)
+    sets = divergence_sets(data, params, args.purity, args.hard_rate)
     routes = {"model_fit": ({"status": "fitted", "value": params["phi_c"], "stderr": pf["stderr"].get("phi_c")}
                             if "phi_c" in pf["free"] else {"status": "not fitted (no free hard or QS term)"}),
               "plateau": phi_c_from_plateau(used, sigma, srows, srel, args.plateau_rates, args.plateau_slope),
@@ -710,7 +713,7 @@ def main(argv=None):
     parser.add_argument("--min-points", type=int, default=4, help="points a term's regime needs (default 4)")
     parser.add_argument("--purity", type=float, default=0.9, help="share of P for the divergence sets (0.9)")
     parser.add_argument("--hard-rate", type=float, default=1e-3,
-                        help="largest gammadot_hat of the fixed-St divergence sets (1e-3)")
+                        help="largest gammadot_hat of the divergence sets (1e-3)")
     parser.add_argument("--divergence-phi-c", type=float, default=None, metavar="X",
                         help="phi_c of the fixed-St divergence slopes (default: the pressure-divergence route's)")
     parser.add_argument("--plateau-rates", type=int, default=3, help="smallest rates per series (3)")
