@@ -122,7 +122,10 @@ def check_recovery(doc, truth, what):
 def case_recovery():
     table = write_table("recovery", TRUE)
     out = os.path.join(WORK, "recovery_fit")
-    r = fit(table, out)
+    # The synthetic grid's inertial points that are >= 90% hard contact all lie above gammadot_hat = 1e-3 (at St = 10,
+    # alpha_f/(alpha_c St) = 17% of P is fluid), so the default hard-rate cut of the divergence sets is lifted here:
+    # this case checks the purity rule and the pressure-divergence route; case_fixed_st checks the cut.
+    r = fit(table, out, "--hard-rate", "1")
     if not check_ok(r, "recovery"):
         return
     doc = load_fit(out)
