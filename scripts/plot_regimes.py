@@ -387,6 +387,17 @@ def fig3c(ctx, out):
 
 
 # ---------------------------------------------------------------------------------- figures 5 and 6 (micro)
+ETA_STYLES = (("k", "o"), ("tab:blue", "s"), ("tab:red", "^"), ("tab:green", "D"))
+
+
+def by_eta(m, sel):
+    """The selected points split by eta_hat (the hard and soft sets at one St differ): (label, mask, colour, marker)."""
+    etas = sorted(set(np.round(m["eta_hat"][sel], 12)))
+    for k, eta in enumerate(etas):
+        colour, marker = ETA_STYLES[k % len(ETA_STYLES)]
+        yield f"η̂_f = {fmt(eta)}", sel & close(m["eta_hat"], eta), colour, marker
+
+
 def fig5(ctx, out):
     m = ctx.micro
     if not (np.any(np.isfinite(m["A12_contact"])) or np.any(np.isfinite(m["A12_lubrication"]))):
@@ -395,14 +406,16 @@ def fig5(ctx, out):
     shown = []
     for ax, st0 in zip(axes, (10.0, 0.1)):
         sel = st_window(m, st0, ctx.args.st_window)
-        for name, marker, fill in (("A12_contact", "o", "none"), ("A12_lubrication", "*", None)):
-            v, e = m[name], m[name + "_err"]
-            s = sel & np.isfinite(v)
-            order = np.argsort(m["phi"][s])
-            kw = {"mfc": fill} if fill else {}
-            errorbar(ax, m["phi"][s][order], v[s][order], e[s][order], marker=marker, color="k",
-                     label="contact" if name == "A12_contact" else "lubrication", **kw)
-            shown.append(f"St={fmt(st0)} {name.split('_')[1]}: {np.count_nonzero(s)}")
+        has_fabric = np.isfinite(m["A12_contact"]) | np.isfinite(m["A12_lubrication"])
+        for eta_label, sel_eta, colour, _ in by_eta(m, sel & has_fabric):
+            for name, marker, fill in (("A12_contact", "o", "none"), ("A12_lubrication", "*", None)):
+                v, e = m[name], m[name + "_err"]
+                s = sel_eta & np.isfinite(v)
+                order = np.argsort(m["phi"][s])
+                kw = {"mfc": fill} if fill else {}
+                errorbar(ax, m["phi"][s][order], v[s][order], e[s][order], marker=marker, color=colour,
+                         label=("contact" if name == "A12_contact" else "lubrication") + ", " + eta_label, **kw)
+                shown.append(f"St={fmt(st0)} {name.split('_')[1]} {eta_label}: {np.count_nonzero(s)}")
         ax.axhline(0, color="0.6", lw=0.8)
         ax.axvline(ctx.phi_c, color="0.6", lw=0.8, ls=":")
         ax.set(xlabel="φ", title=f"({'a' if st0 > 1 else 'b'}) St = {fmt(st0)}")
@@ -421,18 +434,24 @@ def fig6(ctx, out):
         return None, "no xi values (table column or --analysis-dir)"
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.4))
     sel = st_window(m, 10.0, ctx.args.st_window) & np.isfinite(m["xi"])
-    order = np.argsort(m["phi"][sel])
-    errorbar(a, m["phi"][sel][order], m["xi"][sel][order], m["xi_err"][sel][order], marker="o", color="k")
-    a.plot(m["phi"][sel][order], m["xi"][sel][order], "-", color="0.5", lw=0.8)
+    for label, s, colour, marker in by_eta(m, sel):
+        order = np.argsort(m["phi"][s])
+        errorbar(a, m["phi"][s][order], m["xi"][s][order], m["xi_err"][s][order], marker=marker, color=colour,
+                 label=label)
+        a.plot(m["phi"][s][order], m["xi"][s][order], "-", color=colour, lw=0.8, alpha=0.5)
     a.axvline(ctx.phi_c, color="0.6", lw=0.8, ls=":")
     a.set(xlabel="φ", ylabel=r"$\xi$ / d", title="(a) St = 10")
     sel_b = close(m["phi"], ctx.args.xi_phi) & np.isfinite(m["xi"])
     st = m["gammadot_hat"] / m["eta_hat"]
-    order_b = np.argsort(st[sel_b])
-    errorbar(b, st[sel_b][order_b], m["xi"][sel_b][order_b], m["xi_err"][sel_b][order_b], marker="s", color="k")
+    for label, s, colour, marker in by_eta(m, sel_b):
+        order_b = np.argsort(st[s])
+        errorbar(b, st[s][order_b], m["xi"][s][order_b], m["xi_err"][s][order_b], marker=marker, color=colour,
+                 label=label)
     b.set(xscale="log", xlabel="St", ylabel=r"$\xi$ / d", title=f"(b) φ = {fmt(ctx.args.xi_phi)}")
     for ax, n in ((a, np.count_nonzero(sel)), (b, np.count_nonzero(sel_b))):
         ax.grid(alpha=0.3, lw=0.4)
+        if n:
+            ax.legend(fontsize=8)
         if n == 0:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center")
     finish(fig, out, "Fig. 6: velocity correlation length")

@@ -16,7 +16,7 @@ SET with a sweep file jobs/study/SET.toml it expands the sweep into a temporary 
 and runs `rheodem collect` (tables/SET.csv: the ensemble flow curve, one row per state point with a finished run);
 tables/flow_curve.csv joins the sets run with the full pair laws (every set but no-tangential, whose state points
 would otherwise mix with theirs); then scripts/fit_model.py (fit/) and scripts/plot_regimes.py (figures/, with the
-microstructure set's analysis.json files) run on it, once a state point has a steady realisation. --rheodem: the executable (default build/rheodem); --out:
+stored analysis.json files of every set) run on it, once a state point has a steady realisation. --rheodem: the executable (default build/rheodem); --out:
 where to write (default docs/validation). RHEODEM_STUDY_STORE and RHEODEM_STUDY_SWEEPS move the store and the
 sweep files (tests).
 """
@@ -131,8 +131,9 @@ def regenerate(arguments):
                        "--out", "fit", "--quiet"], "the fit (scripts/fit_model.py)", cwd=out), end="")
     plot = [sys.executable, os.path.join(scripts, "plot_regimes.py"), flow_curve, "--out", os.path.join(out, "figures"),
             "--fit", os.path.join(fit, "model_fit.json")]
-    if os.path.isdir(os.path.join(STORE, "microstructure")):
-        plot += ["--analysis-dir", os.path.join(STORE, "microstructure")]
+    if any(os.path.isfile(os.path.join(STORE, name, run, "analysis.json")) for name in sets
+           for run in os.listdir(os.path.join(STORE, name))):
+        plot += ["--analysis-dir", STORE]  # every stored set's analysis.json (the microstructure sets have them)
     print(run_checked(plot, "the figures (scripts/plot_regimes.py)"), end="")
 
 

@@ -139,7 +139,7 @@ def case_analysis_dir(table):
     if f"{count} analysis.json file(s) read" not in r.stdout:
         fail(f"--analysis-dir: the {count} files read should be reported:\n{r.stdout}")
     fab = written(r.stdout, "fig5_fabric.png") or ""
-    if "St=10 contact: 5" not in fab or "St=0.1 contact: 5" not in fab:
+    if "St=10 contact η̂_f = 0.00215: 5" not in fab or "St=0.1 contact η̂_f = 0.00215: 5" not in fab:
         fail(f"--analysis-dir: Fig. 5 should show 5 state points at each St (realisations averaged): {fab!r}")
 
 
