@@ -2,7 +2,8 @@
 """Run time against error, per flow regime: where the automatic time step sits on the Pareto front.
 
   /usr/bin/python3 bench/pareto.py [--rheodem BIN] [--out DIR] [--regimes viscous,inertial,quasistatic,
-      intermediate,soft-viscous] [--seeds 6] [--count 1000] [--workers 2] [--variants dt,skin,cadence,cutoff]
+      intermediate,soft-viscous] [--seeds 6] [--regime-seeds inertial=24,...] [--count 1000] [--workers 2]
+      [--variants dt,skin,cadence,cutoff] [--update]
 
 For each regime's state point (REGIMES below, N = --count) and each seed, one preparation run shears a fresh packing
 to a strain of PREP (the start-up transient), and every variant then continues from that same state for a strain
@@ -17,6 +18,10 @@ of RUN (the first DISCARD of it discarded):
 Variants from one preparation share their start, so each seed gives a paired difference against its reference;
 the error of a variant is the mean over seeds of (q_variant - q_reference) / <q_reference>, with the standard error
 of that mean (the seeds' spread). Its cost is the wall time per unit strain (summary.json wall_seconds / strain).
+
+--regime-seeds gives a regime its own number of seeds: the collisional regimes decorrelate within the run, so their
+paired differences are no better than unpaired ones and need more seeds. --update keeps the rows of DIR/pareto.csv
+for the regimes not run this time (to add seeds to one regime without rerunning the others).
 
 Writes DIR/pareto.csv (one row per regime and variant: cost, the errors of sigma_xy and P with their errors, the
 energy residual), DIR/pareto.md (a table per regime, the front, the largest dt factor within 1% in sigma_xy) and
@@ -66,7 +71,7 @@ def rheodem_run(exe, sets, out, extra=()):
     r = subprocess.run(cmd, capture_output=True, text=True)
     summary_path = os.path.join(out, "summary.json")
     summary = json.load(open(summary_path)) if os.path.isfile(summary_path) else None
-    return r.returncode, summary, r.stderr
+    return r.returncode, summary, r.stdout + r.stderr  # the reasons a run gives are on either stream
 
 
 def prepare(exe, work, regime, seed, count):
@@ -100,8 +105,10 @@ def run_variant(exe, work, regime, seed, name, change, start, dt_auto, count):
         row.update(sigma_xy=summary["sigma_xy"]["mean"], pressure=summary["pressure"]["mean"],
                    wall_per_strain=summary["wall_seconds"] / RUN, dt=summary["dt"],
                    residual=summary.get("energy_balance", {}).get("residual", math.nan))
-    else:
-        row["message"] = err.strip().splitlines()[-1][:200] if err.strip() else f"exit {code}"
+    else:  # the line that says why: an error, the stop of an unstable run, or no average; else the last one
+        lines = [x for x in err.strip().splitlines() if x.strip()]
+        why = [x for x in lines if any(w in x for w in ("error", "unstable", "no steady-state average"))]
+        row["message"] = f"exit {code}: " + ((why or lines or [""])[0].removeprefix("rheodem: ")[:200])
     return row
 
 
@@ -115,6 +122,9 @@ def aggregate(rows, regime, names):
         runs = [(by.get((s, name)), by.get((s, "reference"))) for s in seeds]
         done = [(v, r) for v, r in runs if v and r and "sigma_xy" in v and "sigma_xy" in r]
         entry = {"regime": regime, "variant": name, "seeds": len(done), "failed": len(runs) - len(done)}
+        reasons = [v.get("message", "") for v, _ in runs if v and "sigma_xy" not in v]
+        if reasons:
+            entry["failure"] = max(set(reasons), key=reasons.count)
         if done:
             entry["wall_per_strain"] = statistics.fmean(v["wall_per_strain"] for v, _ in done)
             entry["dt"] = done[0][0]["dt"]
@@ -125,6 +135,27 @@ def aggregate(rows, regime, names):
                 entry[f"error_{q}_stderr"] = statistics.stdev(d) / math.sqrt(len(d)) if len(d) > 1 else math.nan
         table.append(entry)
     return table
+
+
+def kept_rows(path, rerun):
+    """The entries of an earlier pareto.csv for the regimes not in rerun, by regime (numbers parsed back)."""
+    if not os.path.isfile(path):
+        sys.exit(f"pareto.py: --update: {path} does not exist")
+    kept = {}
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            if row["regime"] in rerun:
+                continue
+            entry = {}
+            for k, v in row.items():
+                if v == "":
+                    continue
+                try:
+                    entry[k] = int(v) if k in ("seeds", "failed") else float(v)
+                except ValueError:
+                    entry[k] = v
+            kept.setdefault(row["regime"], []).append(entry)
+    return kept
 
 
 def front(entries):
@@ -143,7 +174,7 @@ def within_one_percent(entry):
 
 
 def report(tables, seeds, count):
-    lines = [f"N = {count}, {seeds} seed(s) per regime; from a state sheared to a strain of {PREP:g}, a strain of "
+    lines = [f"N = {count}, {seeds} seed(s) per regime (the seeds column counts each variant's); from a state sheared to a strain of {PREP:g}, a strain of "
              f"{RUN:g} per variant with {DISCARD:g} discarded; errors relative to dt_auto/4, paired by seed.", ""]
     for regime, entries in tables.items():
         on_front = {e["variant"] for e in front(entries)}
@@ -151,7 +182,8 @@ def report(tables, seeds, count):
                   "seeds (failed) | front |", "|---|---|---|---|---|---|---|---|"]
         for e in entries:
             if "error_sigma_xy" not in e:
-                lines.append(f"| {e['variant']} | | | | | | {e['seeds']} ({e['failed']}) | |")
+                why = e.get("failure", "")
+                lines.append(f"| {e['variant']} | {why[:90]} | | | | | {e['seeds']} ({e['failed']}) | |")
                 continue
             lines.append(f"| {e['variant']} | {e['dt']:.4g} | {e['wall_per_strain']:.3g} | "
                          f"{100 * e['error_sigma_xy']:+.2f}% ± {100 * e['error_sigma_xy_stderr']:.2f} | "
@@ -201,22 +233,32 @@ def main():
     ap.add_argument("--regimes", default=",".join(REGIMES))
     ap.add_argument("--variants", default="dt,skin,cadence,cutoff")
     ap.add_argument("--seeds", type=int, default=6)
+    ap.add_argument("--regime-seeds", default="", help="per-regime seeds, e.g. inertial=24,quasistatic=16")
+    ap.add_argument("--update", action="store_true", help="keep DIR/pareto.csv's rows of the regimes not run")
     ap.add_argument("--count", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     regimes = args.regimes.split(",")
     if any(r not in REGIMES for r in regimes):
         sys.exit(f"pareto.py: unknown regime in {regimes}; known: {list(REGIMES)}")
+    seeds = {g: args.seeds for g in regimes}
+    for item in filter(None, args.regime_seeds.split(",")):
+        g, _, n = item.partition("=")
+        if g not in REGIMES or not n.isdigit() or int(n) < 2:
+            sys.exit(f"pareto.py: --regime-seeds: '{item}' is not REGIME=N (N >= 2) with a regime of {list(REGIMES)}")
+        seeds[g] = int(n)
     names = variants(args.variants.split(","))
     os.makedirs(args.out, exist_ok=True)
+    kept = kept_rows(os.path.join(args.out, "pareto.csv"), regimes) if args.update else {}
     with tempfile.TemporaryDirectory(prefix="rheodem-pareto-") as work, ThreadPoolExecutor(args.workers) as pool:
         preps = {(g, s): pool.submit(prepare, args.rheodem, work, g, s, args.count)
-                 for g in regimes for s in range(1, args.seeds + 1)}
+                 for g in regimes for s in range(1, seeds[g] + 1)}
         starts = {k: continue_from(*f.result()) for k, f in preps.items()}
         jobs = [pool.submit(run_variant, args.rheodem, work, g, s, name, change, *starts[(g, s)], args.count)
                 for (g, s) in starts for name, change in names]
         rows = [j.result() for j in jobs]
-    tables = {g: aggregate(rows, g, [n for n, _ in names]) for g in regimes}
+    fresh = {g: aggregate(rows, g, [n for n, _ in names]) for g in regimes}
+    tables = {g: fresh[g] if g in fresh else kept[g] for g in REGIMES if g in fresh or g in kept}
     flat = [e for entries in tables.values() for e in entries]
     columns = sorted({k for e in flat for k in e}, key=lambda k: (k not in ("regime", "variant"), k))
     with open(os.path.join(args.out, "pareto.csv.tmp"), "w", newline="") as f:
