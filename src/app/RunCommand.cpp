@@ -279,120 +279,168 @@ std::string output_directory_of(const RunOptions& options) {
   return "runs/" + std::filesystem::path(options.scene).stem().string();
 }
 
-int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
-  const bool root = mpi.rank() == 0;
-  const bool resuming = !options.restart.empty();
-  if (resuming == !options.scene.empty()) throw io::SceneError("give a scene file or --restart CHECKPOINT (not both)");
-
-  // The scene: from its file, or as resolved in the checkpoint with the overrides a continued run may make.
-  io::Scene scene;
-  io::CheckpointMeta resume;
-  if (resuming) {
-    resume = io::read_checkpoint_meta(mpi.comm(), options.restart);
-    std::vector<std::string> overrides{"initial.file=\"\""};  // the state comes from the checkpoint
-    for (const auto& o : options.overrides) {
-      const std::string key = o.substr(0, o.find('='));
-      if (!restart_may_change(key))
-        throw io::SceneError("--set " + key +
-                             " cannot change when a run is continued (--restart): it would not be "
-                             "the same run; start a new run from final_state.csv as initial.file instead");
-      overrides.push_back(o);
-    }
-    // An override that replaces a resolved key of another name takes that key out: run.steps for run.strain (and
-    // back), output.trajectory_strain for the trajectory_every it was resolved into.
-    std::string resolved = resume.scene_resolved;
-    for (const auto& o : options.overrides) {
-      const std::string key = o.substr(0, o.find('='));
-      if (key == "run.steps") resolved = drop_resolved_key(resolved, "run", "strain");
-      if (key == "run.strain") resolved = drop_resolved_key(resolved, "run", "steps");
-      if (key == "output.trajectory_strain") resolved = drop_resolved_key(resolved, "output", "trajectory_every");
-    }
-    scene = io::parse_scene(resolved, options.restart + " (scene_resolved)", overrides);
-    scene.text = resume.scene_text;
-    for (const auto& o : options.overrides) scene.text += "\n# --restart --set " + o;
-    scene.source = resume.scene_file;
-  } else {
-    scene = io::load_scene(options.scene, options.overrides);
+/// The files of the run's directory by name ("" is the working directory).
+struct OutputPaths {
+  std::string dir;
+  std::string operator()(const char* name) const {
+    return (std::filesystem::path(dir.empty() ? "." : dir) / name).string();
   }
-  const std::string out_dir = output_directory_of(options);
-  auto path = [&](const char* name) {
-    return (std::filesystem::path(out_dir.empty() ? "." : out_dir) / name).string();
-  };
-  io::check_before_run(scene, out_dir, resuming, mpi.comm());  // output directory, memory, initial state (exit 2)
-  // Earlier results and the run's own inputs are protected before the initial state is made (a packing may take
-  // minutes); the directory is cleared only once the input has passed every check below.
-  OutputPlan output_plan;
-  output_plan.dir = out_dir;
-  output_plan.overwrite = options.overwrite;
-  output_plan.continued_checkpoint = options.restart;
+};
+
+// ---- set-up ----
+
+/// The scene of a run and, for a continued one, its checkpoint's metadata.
+struct RunScene {
+  io::Scene scene;
+  io::CheckpointMeta resume;  ///< empty for a new run
+};
+
+/// The scene as resolved in the checkpoint of a continued run, with the overrides a continued run may make.
+RunScene continued_scene(const RunOptions& options, MPI_Comm comm) {
+  RunScene run;
+  run.resume = io::read_checkpoint_meta(comm, options.restart);
+  std::vector<std::string> overrides{"initial.file=\"\""};  // the state comes from the checkpoint
+  for (const auto& o : options.overrides) {
+    const std::string key = o.substr(0, o.find('='));
+    if (!restart_may_change(key))
+      throw io::SceneError("--set " + key +
+                           " cannot change when a run is continued (--restart): it would not be "
+                           "the same run; start a new run from final_state.csv as initial.file instead");
+    overrides.push_back(o);
+  }
+  // An override that replaces a resolved key of another name takes that key out: run.steps for run.strain (and
+  // back), output.trajectory_strain for the trajectory_every it was resolved into.
+  std::string resolved = run.resume.scene_resolved;
+  for (const auto& o : options.overrides) {
+    const std::string key = o.substr(0, o.find('='));
+    if (key == "run.steps") resolved = drop_resolved_key(resolved, "run", "strain");
+    if (key == "run.strain") resolved = drop_resolved_key(resolved, "run", "steps");
+    if (key == "output.trajectory_strain") resolved = drop_resolved_key(resolved, "output", "trajectory_every");
+  }
+  run.scene = io::parse_scene(resolved, options.restart + " (scene_resolved)", overrides);
+  run.scene.text = run.resume.scene_text;
+  for (const auto& o : options.overrides) run.scene.text += "\n# --restart --set " + o;
+  run.scene.source = run.resume.scene_file;
+  return run;
+}
+
+/// Earlier results and the run's own inputs are protected before the initial state is made (a packing may take
+/// minutes); the directory is cleared only once the input has passed every check (prepare_outputs).
+OutputPlan protect_outputs(const RunOptions& options, const io::Scene& scene, const std::string& out_dir, MPI_Comm comm,
+                           bool root) {
+  OutputPlan plan;
+  plan.dir = out_dir;
+  plan.overwrite = options.overwrite;
+  plan.continued_checkpoint = options.restart;
   for (const std::string& input : {options.scene, scene.initial_file, options.restart})
-    if (!input.empty()) output_plan.inputs.push_back(input);
-  if (const std::string problem = comm::broadcast(mpi.comm(), root ? output_directory_conflict(output_plan) : "");
+    if (!input.empty()) plan.inputs.push_back(input);
+  if (const std::string problem = comm::broadcast(comm, root ? output_directory_conflict(plan) : ""); !problem.empty())
+    throw io::SceneError(problem);
+  return plan;
+}
+
+/// Input is valid: only now is anything written or removed (OutputDirectory.hpp: what a run may replace).
+void prepare_outputs(const OutputPlan& plan, MPI_Comm comm, bool root) {
+  if (const std::string problem =
+          comm::first_error(comm, root ? capture_error([&] { prepare_output_directory(plan); }) : std::string());
       !problem.empty())
     throw io::SceneError(problem);
+}
 
+comm::DecompositionOptions decomposition_options(const io::Scene& scene) {
   comm::DecompositionOptions decomposition;
   decomposition.kind = scene.decomposition == "metis" ? comm::DecompositionOptions::Kind::Metis
                                                       : comm::DecompositionOptions::Kind::Cartesian;
   decomposition.rebalance_every = static_cast<int>(scene.rebalance_every);
   decomposition.rebalance_threshold = scene.rebalance_threshold;
-  comm::HaloExchange exchange(mpi.comm(), decomposition);
+  return decomposition;
+}
 
-  // This rank's particles: from the checkpoint, or its share of the initial state every rank made.
-  std::optional<io::RestoredState> restored;
-  std::vector<core::ParticleState> mine;
+/// This rank's particles: from the checkpoint, or its share of the initial state every rank made.
+struct LocalParticles {
+  std::optional<io::RestoredState> restored;  ///< a continued run's state
+  std::vector<core::ParticleState> mine;      ///< a new run's particles (a continued run's: id and diameter)
   core::Vec3 lengths;
-  double box_strain = scene.box_strain;
+  double box_strain = 0.0;
   std::size_t n_total = 0;
-  if (resuming) {
+};
+
+LocalParticles local_particles(const RunOptions& options, const RunScene& run, comm::HaloExchange& exchange,
+                               MPI_Comm comm) {
+  const io::Scene& scene = run.scene;
+  LocalParticles local;
+  local.box_strain = scene.box_strain;
+  if (!options.restart.empty()) {
     // Another decomposition than the one that wrote it: the particles are dealt out afresh, as on another rank count.
-    restored = io::read_checkpoint(
-        mpi.comm(), options.restart, [&](const core::Vec3& x, const core::Box& b) { return exchange.owns(x, b); },
-        resume.decomposition == scene.decomposition);
-    if (restored->same_layout) exchange.restore_decomposition_state(restored->decomposition);
-    lengths = restored->local.rebuild_box.lengths;
-    for (std::size_t i = 0; i < restored->local.id.size(); ++i)
-      mine.push_back({restored->local.id[i], restored->local.diameter[i], {}, {}, {}});
-    n_total = static_cast<std::size_t>(resume.particles);
-  } else {
-    const InitialState init = make_initial_state(scene);
-    lengths = init.lengths;
-    box_strain = init.strain;
-    n_total = init.particles.size();
-    if (std::abs(box_strain * lengths.y) > 0.5 * lengths.x) {
-      throw io::SceneError(scene.source + ": box.strain = " + std::to_string(box_strain) +
-                           " gives a tilt beyond Lx/2 for this box; |box.strain| must be <= Lx / (2 Ly) = " +
-                           std::to_string(0.5 * lengths.x / lengths.y));
-    }
-    const core::Box initial_box(init.lengths, scene.gammadot_hat, box_strain);
-    for (const auto& p : init.particles)
-      if (exchange.owns(p.position, initial_box)) mine.push_back(p);
+    local.restored = io::read_checkpoint(
+        comm, options.restart, [&](const core::Vec3& x, const core::Box& b) { return exchange.owns(x, b); },
+        run.resume.decomposition == scene.decomposition);
+    const core::SimulationCheckpoint& c = local.restored->local;
+    if (local.restored->same_layout) exchange.restore_decomposition_state(local.restored->decomposition);
+    local.lengths = c.rebuild_box.lengths;
+    for (std::size_t i = 0; i < c.id.size(); ++i) local.mine.push_back({c.id[i], c.diameter[i], {}, {}, {}});
+    local.n_total = static_cast<std::size_t>(run.resume.particles);
+    return local;
   }
+  const InitialState init = make_initial_state(scene);
+  local.lengths = init.lengths;
+  local.box_strain = init.strain;
+  local.n_total = init.particles.size();
+  if (std::abs(local.box_strain * local.lengths.y) > 0.5 * local.lengths.x) {
+    throw io::SceneError(scene.source + ": box.strain = " + std::to_string(local.box_strain) +
+                         " gives a tilt beyond Lx/2 for this box; |box.strain| must be <= Lx / (2 Ly) = " +
+                         std::to_string(0.5 * local.lengths.x / local.lengths.y));
+  }
+  const core::Box initial_box(init.lengths, scene.gammadot_hat, local.box_strain);
+  for (const auto& p : init.particles)
+    if (exchange.owns(p.position, initial_box)) local.mine.push_back(p);
+  return local;
+}
+
+/// What the engine runs: its parameters, the time step's limits, the box, the solid fraction and the steps wanted.
+struct RunPlan {
+  core::SimulationParams params;
+  core::TimeStepLimits limits;
+  core::Box box;
+  double phi = 0.0;
+  std::int64_t n_steps = 0;
+};
+
+/// The smallest diameter and the solid volume over all ranks.
+std::pair<double, double> smallest_diameter_and_volume(const std::vector<core::ParticleState>& mine,
+                                                       comm::HaloExchange& exchange) {
   double extremes[2] = {1e300, 0.0};  // −d_min, solid volume; reduced below
   for (const auto& p : mine) {
     extremes[0] = std::min(extremes[0], p.diameter);
     extremes[1] += std::numbers::pi * p.diameter * p.diameter * p.diameter / 6.0;
   }
-  double d_min = -exchange.max_all(-extremes[0]);
+  const double d_min = -exchange.max_all(-extremes[0]);
   exchange.sum_all(std::span<double>(&extremes[1], 1));
-  const double solid_volume = extremes[1];
+  return {d_min, extremes[1]};
+}
 
-  const core::SimulationParams params = scene.simulation_params(d_min);
-  if (resuming && params.dt != resume.dt)
-    throw io::CheckpointError(options.restart + ": its run.dt " + std::to_string(resume.dt) +
+RunPlan plan_run(const RunOptions& options, const RunScene& run, const LocalParticles& local,
+                 comm::HaloExchange& exchange, bool root) {
+  const io::Scene& scene = run.scene;
+  const bool resuming = !options.restart.empty();
+  const auto [d_min, solid_volume] = smallest_diameter_and_volume(local.mine, exchange);
+  RunPlan plan{scene.simulation_params(d_min), {}, {}, 0.0, 0};
+  const core::SimulationParams& params = plan.params;
+  if (resuming && params.dt != run.resume.dt)
+    throw io::CheckpointError(options.restart + ": its run.dt " + std::to_string(run.resume.dt) +
                               " differs from the scene's; a continued run keeps its time step");
-  const core::TimeStepLimits limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
-  const core::Box box =
-      resuming ? core::Box::from_state(restored->local.box) : core::Box(lengths, params.shear_rate, box_strain);
-  const double phi = solid_volume / box.volume();
-  if (!(phi < 0.74)) {
-    throw io::SceneError(scene.source + ": the particles fill phi = " + std::to_string(phi) +
+  plan.limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
+  plan.box = resuming ? core::Box::from_state(local.restored->local.box)
+                      : core::Box(local.lengths, params.shear_rate, local.box_strain);
+  plan.phi = solid_volume / plan.box.volume();
+  if (!(plan.phi < 0.74)) {
+    throw io::SceneError(scene.source + ": the particles fill phi = " + std::to_string(plan.phi) +
                          " of the box (must be < 0.74); check box.lengths");
   }
-  if (scene.dt && *scene.dt > 2.0 * limits.chosen && root && !resuming) {
-    std::cerr << "rheodem: warning: run.dt = " << *scene.dt << " exceeds 2x the automatic step " << limits.chosen
-              << " (" << limits.limited_by << " limit); beyond that the stresses were measured to go wrong or the "
-              << "run unstable (bench/bench_accuracy.py)\n";
+  if (scene.dt && *scene.dt > 2.0 * plan.limits.chosen && root && !resuming) {
+    std::cerr << "rheodem: warning: run.dt = " << *scene.dt << " exceeds 2x the automatic step " << plan.limits.chosen
+              << " (" << plan.limits.limited_by << " limit); beyond that the stresses were measured to go wrong or "
+              << "the run unstable (bench/bench_accuracy.py)\n";
   }
   const double strain_to_run = scene.stops_when_steady() ? *scene.max_strain : scene.strain.value_or(0.0);
   const double wanted_steps = scene.steps ? static_cast<double>(*scene.steps)
@@ -402,18 +450,17 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
                          " / (shear.gammadot_hat * dt) = " + std::to_string(wanted_steps) +
                          " steps; at most 1e13 are allowed: raise the shear rate or lower the strain");
   }
-  const auto n_steps = static_cast<std::int64_t>(wanted_steps);
-  const SteadyStop steady_stop(scene, params.shear_rate * params.dt);
-  io::check_run_length(scene, n_steps, params.dt);  // discard_steps / discard_strain against the run length
+  plan.n_steps = static_cast<std::int64_t>(wanted_steps);
+  return plan;
+}
 
-  // The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
-  // ranks fail it together.
-  std::optional<core::Simulation> constructed;
+/// The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
+/// ranks fail it together.
+core::Simulation make_simulation(const RunPlan& plan, const LocalParticles& local, comm::HaloExchange& exchange) {
+  const bool resuming = local.restored.has_value();
   try {
-    if (resuming)
-      constructed.emplace(params, restored->local, exchange);
-    else
-      constructed.emplace(params, box, mine, exchange);
+    if (resuming) return core::Simulation(plan.params, local.restored->local, exchange);
+    return core::Simulation(plan.params, plan.box, local.mine, exchange);
   } catch (const std::invalid_argument& e) {
     // The constructor's input checks (box against the cut-off, dt) see the same global values on every rank and
     // fail together: bad input. Anything else (an allocation, a length limit) may strike one rank alone while the
@@ -426,182 +473,258 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
         std::string(resuming ? "the checkpoint cannot be continued: " : "the initial state cannot be run: ") +
         e.what());
   }
-  restored.reset();
-  core::Simulation& sim = *constructed;
-  const std::int64_t first_step = sim.step_count();
+}
 
-  // Input is valid: only now is anything written or removed (OutputDirectory.hpp: what a run may replace).
-  if (const std::string problem = comm::first_error(
-          mpi.comm(), root ? capture_error([&] { prepare_output_directory(output_plan); }) : std::string());
-      !problem.empty())
-    throw io::SceneError(problem);
-  const std::int64_t trajectory_every = scene.trajectory_interval(params.dt);
-  io::RunFileInfo file_info;
-  file_info.scene_text = scene.text;
-  file_info.scene_resolved = io::resolved_scene_toml(scene, params.dt);
-  file_info.scene_file = scene.source;
-  file_info.dt = params.dt;
-  file_info.trajectory_every = trajectory_every;
-  file_info.observables_every = scene.observables_interval();
-  file_info.pairs_every = scene.pairs_every;
-  // The run's identity, shared by its run.h5 and its checkpoints: a restart continues only its own run file.
-  std::string run_id = resume.run_id;
-  if (!resuming) {
-    char id[17] = {};
-    if (root) {
-      std::random_device device;
-      const std::uint64_t word = (static_cast<std::uint64_t>(device()) << 32) ^ device() ^
-                                 static_cast<std::uint64_t>(Clock::now().time_since_epoch().count());
-      std::snprintf(id, sizeof id, "%016llx", static_cast<unsigned long long>(word));
-    }
-    run_id = comm::broadcast(mpi.comm(), id);
+/// The run's identity, shared by its run.h5 and its checkpoints (a restart continues only its own run file): a
+/// continued run's, or a new random one.
+std::string run_identity(const RunScene& run, bool resuming, MPI_Comm comm, bool root) {
+  if (resuming) return run.resume.run_id;
+  char id[17] = {};
+  if (root) {
+    std::random_device device;
+    const std::uint64_t word = (static_cast<std::uint64_t>(device()) << 32) ^ device() ^
+                               static_cast<std::uint64_t>(Clock::now().time_since_epoch().count());
+    std::snprintf(id, sizeof id, "%016llx", static_cast<unsigned long long>(word));
   }
-  file_info.run_id = run_id;
-  std::optional<io::RunFile> run_file_storage;
-  if (resuming && std::filesystem::exists(path("run.h5"))) {
-    // Rank 0 looks first (alone, read-only), so that every rank takes the same branch below.
-    const std::string problem = comm::broadcast(
-        mpi.comm(), root ? io::RunFile::reopen_problem(path("run.h5"), run_id, n_total) : std::string());
-    if (problem.empty()) {
-      run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info, first_step);
-    } else {
-      // Keep what may still be read from it and start a new one from here.
-      const std::string aside = path("run.h5") + ".unreadable";
-      if (root) {
-        std::cerr << "rheodem: warning: " << problem << "; moved to " << aside << ", a new run.h5 starts at step "
-                  << first_step << std::endl;
-        std::filesystem::rename(path("run.h5"), aside);
-      }
-      MPI_Barrier(mpi.comm());
-    }
+  return comm::broadcast(comm, id);
+}
+
+/// What the run writes while it runs: run.h5 (trajectory frames, pair records, observables) with its XDMF, and
+/// checkpoints; each write's time is booked as the engine's output phase.
+class RunWriter {
+ public:
+  RunWriter(comm::MpiContext& mpi, const OutputPaths& path, const io::Scene& scene, const std::string& run_id,
+            core::Simulation& sim, comm::HaloExchange& exchange, std::size_t n_total, bool resuming);
+
+  io::RunFile& run_file() { return *run_file_; }
+  const io::CheckpointMeta& checkpoint_meta() const { return checkpoint_meta_; }
+  std::int64_t trajectory_every() const { return trajectory_every_; }
+  bool frame_due(std::int64_t step) const { return trajectory_every_ > 0 && step % trajectory_every_ == 0; }
+  /// Whether run.checkpoint_seconds of wall-clock time passed since the last checkpoint.
+  bool checkpoint_time(double every_seconds) const {
+    return every_seconds > 0.0 &&
+           std::chrono::duration<double>(Clock::now() - last_checkpoint_).count() >= every_seconds;
   }
-  if (!run_file_storage) run_file_storage.emplace(mpi.comm(), path("run.h5"), sim.store(), file_info);
-  io::RunFile& run_file = *run_file_storage;
-  // A continued run may have dropped frames written after its checkpoint: the XDMF lists what run.h5 holds now.
-  if (resuming && root) {
-    if (run_file.frames() > 0)
-      io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
-    else
-      std::filesystem::remove(path("run.xdmf"));
-  }
+
+  void write_frame();
+  void write_pairs();
+  /// run.h5 first (on disk), so that it holds every record up to the checkpoint's step when the checkpoint exists.
+  void write_checkpoint();
+
   double frame_seconds = 0.0, checkpoint_seconds = 0.0;
   std::int64_t checkpoints = 0;
-  auto write_frame = [&]() {
-    const auto t0 = Clock::now();
-    run_file.write_frame(sim.step_count(), sim.time(), sim.box(), sim.store());
-    run_file.write_observables(sim.samples());
-    run_file.flush();
-    if (root) io::write_run_xdmf(path("run.xdmf"), "run.h5", run_file.particles(), run_file.frame_times());
-    const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
-    sim.timers().output += spent;
-    frame_seconds += spent;
-  };
-  io::CheckpointMeta checkpoint_meta;
-  checkpoint_meta.scene_text = scene.text;
-  checkpoint_meta.scene_resolved = file_info.scene_resolved;
-  checkpoint_meta.scene_file = scene.source;
-  checkpoint_meta.dt = params.dt;
-  checkpoint_meta.decomposition = scene.decomposition;
-  checkpoint_meta.run_id = run_id;
-  auto last_checkpoint = Clock::now();
-  auto write_checkpoint = [&]() {
-    const auto t0 = Clock::now();
-    // run.h5 first (on disk), so that it holds every record up to the checkpoint's step when the checkpoint exists.
-    run_file.write_observables(sim.samples());
-    run_file.sync();
-    io::write_checkpoint(mpi.comm(), path("checkpoint.h5"), sim.checkpoint(), checkpoint_meta,
-                         exchange.decomposition_state());
-    last_checkpoint = Clock::now();
-    const double spent = std::chrono::duration<double>(last_checkpoint - t0).count();
-    sim.timers().output += spent;
-    checkpoint_seconds += spent;
-    ++checkpoints;
-  };
-  if (trajectory_every > 0 && !resuming) write_frame();
-  if (root) {
-    std::cout << "rheodem: N = " << n_total << " on " << mpi.size() << " rank(s), phi = " << phi
-              << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
-              << (scene.eta_hat > 0 ? std::to_string(scene.gammadot_hat / scene.eta_hat) : std::string("inf"))
-              << "\nrheodem: box " << box.lengths().x << " x " << box.lengths().y << " x " << box.lengths().z
-              << ", dt = " << params.dt << " ("
-              << (scene.dt && !resuming ? "run.dt"
-                  : resuming            ? "from the checkpoint"
-                                        : limits.limited_by + " limit")
-              << "), " << (scene.stops_when_steady() ? "until steady (at most " : "") << n_steps << " steps"
-              << (scene.stops_when_steady() ? ")" : "") << ", kernel " << kernel_name(params) << "\nrheodem: output in "
-              << out_dir << std::endl;
-    if (resuming) std::cout << "rheodem: continuing from " << options.restart << " at step " << first_step << std::endl;
-  }
 
-  install_stop_handlers();
-  const auto start = Clock::now();
-  auto last_report = start;
+ private:
+  /// run.h5 of a continued run, when it can be continued; a damaged or foreign one is moved aside.
+  void reopen_run_file(const io::RunFileInfo& info, std::size_t n_total, const std::string& run_id);
+  void book_output(Clock::time_point start, double& sink);
+
+  comm::MpiContext& mpi_;
+  OutputPaths path_;
+  core::Simulation& sim_;
+  comm::HaloExchange& exchange_;
+  bool root_;
+  std::int64_t trajectory_every_;
+  std::optional<io::RunFile> run_file_;
+  io::CheckpointMeta checkpoint_meta_;
+  Clock::time_point last_checkpoint_ = Clock::now();
+};
+
+RunWriter::RunWriter(comm::MpiContext& mpi, const OutputPaths& path, const io::Scene& scene, const std::string& run_id,
+                     core::Simulation& sim, comm::HaloExchange& exchange, std::size_t n_total, bool resuming)
+    : mpi_(mpi),
+      path_(path),
+      sim_(sim),
+      exchange_(exchange),
+      root_(mpi.rank() == 0),
+      trajectory_every_(scene.trajectory_interval(sim.params().dt)) {
+  const double dt = sim.params().dt;
+  io::RunFileInfo info;
+  info.scene_text = scene.text;
+  info.scene_resolved = io::resolved_scene_toml(scene, dt);
+  info.scene_file = scene.source;
+  info.dt = dt;
+  info.trajectory_every = trajectory_every_;
+  info.observables_every = scene.observables_interval();
+  info.pairs_every = scene.pairs_every;
+  info.run_id = run_id;
+  if (resuming && std::filesystem::exists(path_("run.h5"))) reopen_run_file(info, n_total, run_id);
+  if (!run_file_) run_file_.emplace(mpi_.comm(), path_("run.h5"), sim_.store(), info);
+  // A continued run may have dropped frames written after its checkpoint: the XDMF lists what run.h5 holds now.
+  if (resuming && root_) {
+    if (run_file_->frames() > 0)
+      io::write_run_xdmf(path_("run.xdmf"), "run.h5", run_file_->particles(), run_file_->frame_times());
+    else
+      std::filesystem::remove(path_("run.xdmf"));
+  }
+  checkpoint_meta_.scene_text = scene.text;
+  checkpoint_meta_.scene_resolved = info.scene_resolved;
+  checkpoint_meta_.scene_file = scene.source;
+  checkpoint_meta_.dt = dt;
+  checkpoint_meta_.decomposition = scene.decomposition;
+  checkpoint_meta_.run_id = run_id;
+}
+
+void RunWriter::reopen_run_file(const io::RunFileInfo& info, std::size_t n_total, const std::string& run_id) {
+  // Rank 0 looks first (alone, read-only), so that every rank takes the same branch below.
+  const std::string problem = comm::broadcast(
+      mpi_.comm(), root_ ? io::RunFile::reopen_problem(path_("run.h5"), run_id, n_total) : std::string());
+  if (problem.empty()) {
+    run_file_.emplace(mpi_.comm(), path_("run.h5"), sim_.store(), info, sim_.step_count());
+    return;
+  }
+  // Keep what may still be read from it and start a new one from here.
+  const std::string aside = path_("run.h5") + ".unreadable";
+  if (root_) {
+    std::cerr << "rheodem: warning: " << problem << "; moved to " << aside << ", a new run.h5 starts at step "
+              << sim_.step_count() << std::endl;
+    std::filesystem::rename(path_("run.h5"), aside);
+  }
+  MPI_Barrier(mpi_.comm());
+}
+
+void RunWriter::book_output(Clock::time_point start, double& sink) {
+  const double spent = std::chrono::duration<double>(Clock::now() - start).count();
+  sim_.timers().output += spent;
+  sink += spent;
+}
+
+void RunWriter::write_frame() {
+  const auto t0 = Clock::now();
+  run_file_->write_frame(sim_.step_count(), sim_.time(), sim_.box(), sim_.store());
+  run_file_->write_observables(sim_.samples());
+  run_file_->flush();
+  if (root_) io::write_run_xdmf(path_("run.xdmf"), "run.h5", run_file_->particles(), run_file_->frame_times());
+  book_output(t0, frame_seconds);
+}
+
+void RunWriter::write_pairs() {
+  const auto t0 = Clock::now();
+  run_file_->write_pairs(sim_.step_count(), sim_.time(), sim_.pair_records());
+  run_file_->flush();
+  book_output(t0, frame_seconds);
+}
+
+void RunWriter::write_checkpoint() {
+  const auto t0 = Clock::now();
+  run_file_->write_observables(sim_.samples());
+  run_file_->sync();
+  io::write_checkpoint(mpi_.comm(), path_("checkpoint.h5"), sim_.checkpoint(), checkpoint_meta_,
+                       exchange_.decomposition_state());
+  last_checkpoint_ = Clock::now();
+  book_output(t0, checkpoint_seconds);
+  ++checkpoints;
+}
+
+void print_run_start(const RunOptions& options, const io::Scene& scene, const RunPlan& plan, std::size_t n_total,
+                     int ranks, const std::string& out_dir, std::int64_t first_step) {
+  const bool resuming = !options.restart.empty();
+  const core::Box& box = plan.box;
+  std::cout << "rheodem: N = " << n_total << " on " << ranks << " rank(s), phi = " << plan.phi
+            << ", gammadot_hat = " << scene.gammadot_hat << ", eta_hat = " << scene.eta_hat << ", St = "
+            << (scene.eta_hat > 0 ? std::to_string(scene.gammadot_hat / scene.eta_hat) : std::string("inf"))
+            << "\nrheodem: box " << box.lengths().x << " x " << box.lengths().y << " x " << box.lengths().z
+            << ", dt = " << plan.params.dt << " ("
+            << (scene.dt && !resuming ? "run.dt"
+                : resuming            ? "from the checkpoint"
+                                      : plan.limits.limited_by + " limit")
+            << "), " << (scene.stops_when_steady() ? "until steady (at most " : "") << plan.n_steps << " steps"
+            << (scene.stops_when_steady() ? ")" : "") << ", kernel " << kernel_name(plan.params)
+            << "\nrheodem: output in " << out_dir << std::endl;
+  if (resuming) std::cout << "rheodem: continuing from " << options.restart << " at step " << first_step << std::endl;
+}
+
+// ---- the loop ----
+
+/// How the loop ended: the signal that stopped it (0: none), whether the steady-state test did, its wall time.
+struct LoopEnd {
   int stopped_by = 0;
   bool stopped_steady = false;
+  double wall_seconds = 0.0;
+};
+
+void print_progress(const core::Simulation& sim, std::int64_t n_steps, std::int64_t first_step, double elapsed) {
+  const std::int64_t step = sim.step_count();
+  const double rate = static_cast<double>(step - first_step) / elapsed;
+  std::ostringstream line;
+  line.precision(4);
+  line << "rheodem: step " << step << "/" << n_steps << "  strain " << sim.box().total_strain() << "  "
+       << static_cast<long>(rate) << " steps/s  ETA " << format_duration((n_steps - step) / rate);
+  if (!sim.samples().empty()) line << "  sigma_xy " << sim.samples().back().total()(0, 1);
+  std::cout << line.str() << std::endl;
+}
+
+/// Steps until n_steps, a stop signal or (for a steady-targeted run) a steady state, writing frames, pair records
+/// and checkpoints on their cadences.
+LoopEnd run_steps(core::Simulation& sim, const io::Scene& scene, std::int64_t n_steps, const SteadyStop& steady_stop,
+                  RunWriter& writer, bool root) {
+  install_stop_handlers();
+  const std::int64_t first_step = sim.step_count();
+  const auto start = Clock::now();
+  auto last_report = start;
+  LoopEnd end;
   std::size_t energy_checked = sim.samples().size();
-  try {
-    while (sim.step_count() < n_steps) {
-      core::StepRequests requests;
-      requests.stop = g_stop_signal != 0;
-      requests.checkpoint =
-          scene.checkpoint_seconds > 0.0 &&
-          std::chrono::duration<double>(Clock::now() - last_checkpoint).count() >= scene.checkpoint_seconds;
-      sim.post_requests(requests);
-      const bool pair_step = scene.pairs_every > 0 && (sim.step_count() + 1) % scene.pairs_every == 0;
-      if (pair_step) sim.record_pairs_next_step();
-      sim.step();
-      check_energy_window(sim.samples(), energy_checked, root);
-      const std::int64_t step = sim.step_count();
-      if (pair_step) {
-        const auto t0 = Clock::now();
-        run_file.write_pairs(step, sim.time(), sim.pair_records());
-        run_file.flush();
-        const double spent = std::chrono::duration<double>(Clock::now() - t0).count();
-        sim.timers().output += spent;
-        frame_seconds += spent;
-      }
-      if (trajectory_every > 0 && step % trajectory_every == 0) write_frame();
-      const core::StepRequests& agreed = sim.agreed_requests();
-      if (agreed.stop) {
-        stopped_by = g_stop_signal != 0 ? static_cast<int>(g_stop_signal) : SIGTERM;
-        break;
-      }
-      if (steady_stop.checks_at(step) && steady_stop.test(sim.samples()).may_stop) {
-        stopped_steady = true;
-        break;
-      }
-      if (step < n_steps && (agreed.checkpoint || (scene.checkpoint_every > 0 && step % scene.checkpoint_every == 0)))
-        write_checkpoint();
-      if (root && scene.progress_seconds > 0.0) {
-        const auto now = Clock::now();
-        if (std::chrono::duration<double>(now - last_report).count() >= scene.progress_seconds) {
-          last_report = now;
-          const double elapsed = std::chrono::duration<double>(now - start).count();
-          const double rate = static_cast<double>(step - first_step) / elapsed;
-          std::ostringstream line;
-          line.precision(4);
-          line << "rheodem: step " << step << "/" << n_steps << "  strain " << sim.box().total_strain() << "  "
-               << static_cast<long>(rate) << " steps/s  ETA " << format_duration((n_steps - step) / rate);
-          if (!sim.samples().empty()) line << "  sigma_xy " << sim.samples().back().total()(0, 1);
-          std::cout << line.str() << std::endl;
-        }
+  while (sim.step_count() < n_steps) {
+    core::StepRequests requests;
+    requests.stop = g_stop_signal != 0;
+    requests.checkpoint = writer.checkpoint_time(scene.checkpoint_seconds);
+    sim.post_requests(requests);
+    const bool pair_step = scene.pairs_every > 0 && (sim.step_count() + 1) % scene.pairs_every == 0;
+    if (pair_step) sim.record_pairs_next_step();
+    sim.step();
+    check_energy_window(sim.samples(), energy_checked, root);
+    const std::int64_t step = sim.step_count();
+    if (pair_step) writer.write_pairs();
+    if (writer.frame_due(step)) writer.write_frame();
+    const core::StepRequests& agreed = sim.agreed_requests();
+    if (agreed.stop) {
+      end.stopped_by = g_stop_signal != 0 ? static_cast<int>(g_stop_signal) : SIGTERM;
+      break;
+    }
+    if (steady_stop.checks_at(step) && steady_stop.test(sim.samples()).may_stop) {
+      end.stopped_steady = true;
+      break;
+    }
+    if (step < n_steps && (agreed.checkpoint || (scene.checkpoint_every > 0 && step % scene.checkpoint_every == 0)))
+      writer.write_checkpoint();
+    if (root && scene.progress_seconds > 0.0) {
+      const auto now = Clock::now();
+      if (std::chrono::duration<double>(now - last_report).count() >= scene.progress_seconds) {
+        last_report = now;
+        print_progress(sim, n_steps, first_step, std::chrono::duration<double>(now - start).count());
       }
     }
+  }
+  end.wall_seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return end;
+}
+
+/// Writes last_good_state.csv (the last state that passed the stability checks) and the samples so far.
+void write_last_good_state(const core::Simulation& sim, const OutputPaths& path, MPI_Comm comm, bool root) {
+  const auto good = comm::gather_particles(comm, sim.last_good_state());
+  if (root)
+    write_state(path("last_good_state.csv"), good, sim.last_good_box(),
+                "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+}
+
+/// run_steps, keeping what is known to be good when it fails. After an instability every rank is here together, so
+/// the state can be gathered; after any other error on many ranks the others may be waiting in a collective (main
+/// aborts them).
+LoopEnd run_steps_keeping_good_state(core::Simulation& sim, const io::Scene& scene, std::int64_t n_steps,
+                                     const SteadyStop& steady_stop, RunWriter& writer, const OutputPaths& path,
+                                     comm::MpiContext& mpi) {
+  const bool root = mpi.rank() == 0;
+  try {
+    return run_steps(sim, scene, n_steps, steady_stop, writer, root);
   } catch (const std::exception& e) {
-    // Keep what is known to be good. After an instability every rank is here together, so the state can be
-    // gathered; after any other error on many ranks the others may be waiting in a collective (main aborts them).
     const bool collective = dynamic_cast<const core::InstabilityError*>(&e) != nullptr;
     std::string salvage_failure;
     if (collective || mpi.size() == 1) {
       salvage_failure = capture_error([&] {
-        run_file.write_observables(sim.samples());
-        run_file.flush();
-        const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
-        if (root) {
-          write_state(path("last_good_state.csv"), good, sim.last_good_box(),
-                      "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
-          io::write_stress_csv(path("stress.csv"), sim.samples());
-        }
+        writer.run_file().write_observables(sim.samples());
+        writer.run_file().flush();
+        write_last_good_state(sim, path, mpi.comm(), root);
+        if (root) io::write_stress_csv(path("stress.csv"), sim.samples());
       });
     }
     // The first failure is the one to report; one met while saving what was good only adds to it.
@@ -609,43 +732,61 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
       throw std::runtime_error(std::string(e.what()) + "; then saving the last good state failed: " + salvage_failure);
     throw;
   }
-  const double wall = std::chrono::duration<double>(Clock::now() - start).count();
-  // The last checkpoint holds the end state, so a finished run can be extended (--restart with a larger
-  // run.strain) and a stopped one continued.
-  write_checkpoint();
+}
 
-  const auto output_start = Clock::now();
+// ---- finish ----
+
+/// What the stages after the set-up share.
+struct RunContext {
+  const io::Scene& scene;
+  const RunPlan& plan;
+  const OutputPaths& path;
+  std::size_t n_total;
+  std::int64_t first_step;
+  bool resuming;
+};
+
+/// The report's account of the run itself: its length, how it ended, its time step and its parallel work.
+io::RunReport run_account(core::Simulation& sim, const RunContext& run, const LoopEnd& end,
+                          comm::HaloExchange& exchange) {
+  const RunPlan& plan = run.plan;
+  const std::size_t n_total = run.n_total;
   io::RunReport report;
   report.n_particles = n_total;
-  report.phi = phi;
+  report.phi = plan.phi;
   report.box_lengths = sim.box().lengths();
   report.box_tilt = sim.box().tilt();
   report.strain = sim.box().total_strain();
   report.steps = sim.step_count();
-  report.steps_this_run = sim.step_count() - first_step;
-  report.steps_wanted = n_steps;
-  report.restarted_from_step = resuming ? first_step : -1;
-  report.completed = stopped_steady || sim.step_count() >= n_steps;
-  if (stopped_by != 0 && !report.completed) report.stopped_by = signal_name(stopped_by);
-  report.dt = params.dt;
-  report.dt_limits = limits;
-  report.wall_seconds = wall;
+  report.steps_this_run = sim.step_count() - run.first_step;
+  report.steps_wanted = plan.n_steps;
+  report.restarted_from_step = run.resuming ? run.first_step : -1;
+  report.completed = end.stopped_steady || sim.step_count() >= plan.n_steps;
+  if (end.stopped_by != 0 && !report.completed) report.stopped_by = signal_name(end.stopped_by);
+  report.dt = plan.params.dt;
+  report.dt_limits = plan.limits;
+  report.wall_seconds = end.wall_seconds;
   report.rebuilds = sim.rebuild_count();
   report.neighbor_pairs_per_particle =
       static_cast<double>(exchange.sum_all(static_cast<std::int64_t>(sim.pair_count()))) / static_cast<double>(n_total);
-  report.ranks = mpi.size();
-  {
-    const double owned = static_cast<double>(sim.store().n_owned());
-    const double work = sim.timers().neighbor + sim.timers().force;
-    double sums[5] = {owned, static_cast<double>(exchange.ghost_count()), static_cast<double>(exchange.forward_bytes()),
-                      static_cast<double>(exchange.forward_messages()), work};
-    exchange.sum_all(sums);
-    double maxima[3] = {owned, -owned, work};
-    exchange.max_all(maxima);
-    const double p = mpi.size();
-    report.parallel = {-maxima[1], maxima[0], sums[0] / p, sums[1] / p, sums[2], sums[3], maxima[2], sums[4] / p};
-  }
-  report.kernel = kernel_name(params);
+  report.ranks = exchange.size();
+  const double owned = static_cast<double>(sim.store().n_owned());
+  const double work = sim.timers().neighbor + sim.timers().force;
+  double sums[5] = {owned, static_cast<double>(exchange.ghost_count()), static_cast<double>(exchange.forward_bytes()),
+                    static_cast<double>(exchange.forward_messages()), work};
+  exchange.sum_all(sums);
+  double maxima[3] = {owned, -owned, work};
+  exchange.max_all(maxima);
+  const double p = exchange.size();
+  report.parallel = {-maxima[1], maxima[0], sums[0] / p, sums[1] / p, sums[2], sums[3], maxima[2], sums[4] / p};
+  report.kernel = kernel_name(plan.params);
+  return report;
+}
+
+/// The report's results: the steady-state test and averages, the energy balance, the lubrication damping bounds.
+void assess_results(io::RunReport& report, const core::Simulation& sim, const io::Scene& scene,
+                    const SteadyStop& steady_stop, std::size_t n_total) {
+  const core::SimulationParams& params = sim.params();
   try {
     report.stopping = steady_stop.verdict(sim.samples(), scene);
     // A steady-targeted run averages from the transient end it found; a fixed-length one from its discard keys.
@@ -658,11 +799,59 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   assess_energy_balance(report, sim.samples());
   report.lubrication_damping_dt = sim.max_lubrication_damping_dt();
   report.lubrication_damping_lower_dt = sim.max_lubrication_damping_lower_dt();
+}
 
+void print_steady_state(const analysis::SteadyState& s) {
+  auto line = [](const char* name, const analysis::MeanError& m) {
+    std::printf("  %-18s %.6g +- %.2g\n", name, m.mean, m.error);
+  };
+  std::printf("rheodem: steady state over %zu samples from strain %.3g:\n", s.samples, s.from_strain);
+  line("sigma_xy", s.sigma_xy);
+  line("pressure", s.pressure);
+  line("sigma_xy_contact", s.sigma_xy_contact);
+  line("sigma_xy_fluid", s.sigma_xy_fluid);
+  line("sigma_xy_kinetic", s.sigma_xy_kinetic);
+  if (s.eta_s) line("eta_s", *s.eta_s);
+  if (s.mu) line("mu", *s.mu);
+  if (s.i_v) line("I_V", *s.i_v);
+  if (s.i_i) line("I_I", *s.i_i);
+}
+
+/// The console's account of the finished run (rank 0).
+void print_run_end(const io::RunReport& report, const OutputPaths& path, std::int64_t frames) {
+  if (!report.completed) {
+    std::cout << "rheodem: stopped by " << report.stopped_by << " at step " << report.steps << " of "
+              << report.steps_wanted << "; continue with: rheodem run --restart " << path("checkpoint.h5") << std::endl;
+  }
+  std::cout << "rheodem: " << (report.completed ? "done, " : "stopped, ") << report.steps_this_run << " steps in "
+            << format_duration(report.wall_seconds) << " ("
+            << static_cast<double>(report.n_particles) * static_cast<double>(report.steps_this_run) /
+                   report.wall_seconds
+            << " particle-steps/s)\n";
+  if (report.steady)
+    print_steady_state(*report.steady);
+  else
+    std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
+  print_stopping(report.stopping, report.strain);
+  print_energy_balance(report);
+  std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 (" << frames
+            << " frames), checkpoint.h5" << std::endl;
+}
+
+/// After the loop: the report, the run file's last records, final_state.csv, stress.csv and summary.json; an
+/// energy balance far off ends the run as unstable after them (exit 3).
+int finish_run(core::Simulation& sim, const RunContext& run, const LoopEnd& end, const SteadyStop& steady_stop,
+               RunWriter& writer, comm::HaloExchange& exchange, MPI_Comm comm) {
+  const bool root = exchange.rank() == 0;
+  const OutputPaths& path = run.path;
+  const auto output_start = Clock::now();
+  io::RunReport report = run_account(sim, run, end, exchange);
+  assess_results(report, sim, run.scene, steady_stop, run.n_total);
+  io::RunFile& run_file = writer.run_file();
   run_file.write_observables(sim.samples());
   run_file.write_energy_residual(report.energy.residual);
   run_file.flush();
-  const auto final_state = comm::gather_particles(mpi.comm(), sim.owned_state());
+  const auto final_state = comm::gather_particles(comm, sim.owned_state());
   if (root) {
     write_state(path("final_state.csv"), final_state, sim.box(),
                 "final state, step " + std::to_string(sim.step_count()));
@@ -672,53 +861,54 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   report.timers = sim.timers();
   report.run_file_frames = run_file.frames();
   report.run_file_pair_frames = run_file.pair_frames();
-  report.run_file_seconds = frame_seconds;
-  report.checkpoints = checkpoints;
-  report.checkpoint_seconds = checkpoint_seconds;
-  if (root) io::write_summary_json(path("summary.json"), scene, report);
-
-  if (root && !report.completed) {
-    std::cout << "rheodem: stopped by " << report.stopped_by << " at step " << report.steps << " of " << n_steps
-              << "; continue with: rheodem run --restart " << path("checkpoint.h5") << std::endl;
-  }
+  report.run_file_seconds = writer.frame_seconds;
+  report.checkpoints = writer.checkpoints;
+  report.checkpoint_seconds = writer.checkpoint_seconds;
   if (root) {
-    std::cout << "rheodem: " << (report.completed ? "done, " : "stopped, ") << report.steps_this_run << " steps in "
-              << format_duration(wall) << " ("
-              << static_cast<double>(report.n_particles) * static_cast<double>(report.steps_this_run) / wall
-              << " particle-steps/s)\n";
-    if (report.steady) {
-      const auto& s = *report.steady;
-      auto line = [](const char* name, const analysis::MeanError& m) {
-        std::printf("  %-18s %.6g +- %.2g\n", name, m.mean, m.error);
-      };
-      std::printf("rheodem: steady state over %zu samples from strain %.3g:\n", s.samples, s.from_strain);
-      line("sigma_xy", s.sigma_xy);
-      line("pressure", s.pressure);
-      line("sigma_xy_contact", s.sigma_xy_contact);
-      line("sigma_xy_fluid", s.sigma_xy_fluid);
-      line("sigma_xy_kinetic", s.sigma_xy_kinetic);
-      if (s.eta_s) line("eta_s", *s.eta_s);
-      if (s.mu) line("mu", *s.mu);
-      if (s.i_v) line("I_V", *s.i_v);
-      if (s.i_i) line("I_I", *s.i_i);
-    } else {
-      std::cout << "rheodem: no steady-state average: " << report.steady_error << "\n";
-    }
-    print_stopping(report.stopping, report.strain);
-    print_energy_balance(report);
-    std::cout << "rheodem: wrote " << path("summary.json") << ", stress.csv, final_state.csv, run.h5 ("
-              << run_file.frames() << " frames), checkpoint.h5" << std::endl;
+    io::write_summary_json(path("summary.json"), run.scene, report);
+    print_run_end(report, path, run_file.frames());
+    remove_stale_outputs(path.dir);
   }
-  if (root) remove_stale_outputs(out_dir);
   if (report.energy_verdict == "unstable") {
     // Every state of the run passed the per-step checks; the last good one is written as after any instability.
-    const auto good = comm::gather_particles(mpi.comm(), sim.last_good_state());
-    if (root)
-      write_state(path("last_good_state.csv"), good, sim.last_good_box(),
-                  "last state that passed the stability checks, step " + std::to_string(sim.last_good_step()));
+    write_last_good_state(sim, path, comm, root);
     throw core::InstabilityError(energy_instability(report), root);
   }
   return 0;
+}
+
+int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
+  const bool root = mpi.rank() == 0;
+  const bool resuming = !options.restart.empty();
+  if (resuming == !options.scene.empty()) throw io::SceneError("give a scene file or --restart CHECKPOINT (not both)");
+  const RunScene run =
+      resuming ? continued_scene(options, mpi.comm()) : RunScene{io::load_scene(options.scene, options.overrides), {}};
+  const io::Scene& scene = run.scene;
+  const OutputPaths path{output_directory_of(options)};
+  io::check_before_run(scene, path.dir, resuming, mpi.comm());  // output directory, memory, initial state (exit 2)
+  const OutputPlan output_plan = protect_outputs(options, scene, path.dir, mpi.comm(), root);
+
+  comm::HaloExchange exchange(mpi.comm(), decomposition_options(scene));
+  LocalParticles local = local_particles(options, run, exchange, mpi.comm());
+  const RunPlan plan = plan_run(options, run, local, exchange, root);
+  const SteadyStop steady_stop(scene, plan.params.shear_rate * plan.params.dt);
+  io::check_run_length(scene, plan.n_steps, plan.params.dt);  // discard_steps / discard_strain against the length
+  core::Simulation sim = make_simulation(plan, local, exchange);
+  local.restored.reset();
+  const std::int64_t first_step = sim.step_count();
+
+  prepare_outputs(output_plan, mpi.comm(), root);
+  RunWriter writer(mpi, path, scene, run_identity(run, resuming, mpi.comm(), root), sim, exchange, local.n_total,
+                   resuming);
+  if (writer.trajectory_every() > 0 && !resuming) writer.write_frame();
+  if (root) print_run_start(options, scene, plan, local.n_total, mpi.size(), path.dir, first_step);
+
+  const LoopEnd end = run_steps_keeping_good_state(sim, scene, plan.n_steps, steady_stop, writer, path, mpi);
+  // The last checkpoint holds the end state, so a finished run can be extended (--restart with a larger
+  // run.strain) and a stopped one continued.
+  writer.write_checkpoint();
+  const RunContext context{scene, plan, path, local.n_total, first_step, resuming};
+  return finish_run(sim, context, end, steady_stop, writer, exchange, mpi.comm());
 }
 
 }  // namespace
