@@ -378,7 +378,8 @@ LocalParticles local_particles(const RunOptions& options, const RunScene& run, c
     const core::SimulationCheckpoint& c = local.restored->local;
     if (local.restored->same_layout) exchange.restore_decomposition_state(local.restored->decomposition);
     local.lengths = c.rebuild_box.lengths;
-    for (std::size_t i = 0; i < c.id.size(); ++i) local.mine.push_back({c.id[i], c.diameter[i], {}, {}, {}});
+    for (std::size_t i = 0; i < c.particles.n_owned(); ++i)
+      local.mine.push_back({c.particles.id[i], 2.0 * c.particles.radius[i], {}, {}, {}});
     local.n_total = static_cast<std::size_t>(run.resume.particles);
     return local;
   }

@@ -73,6 +73,18 @@ struct ParticleStore {
     ++n_owned_;
   }
 
+  /// The owned particles alone, every field (a checkpoint's share).
+  ParticleStore owned_copy() const;
+
+  /// inv_mass and inv_inertia of the owned particles from their radius (§M1): the fields a file does not keep,
+  /// since they follow from it.
+  void derive_masses() {
+    for (std::size_t i = 0; i < n_owned_; ++i) {
+      inv_mass[i] = 1.0 / sphere_mass(2.0 * radius[i]);
+      inv_inertia[i] = 1.0 / sphere_inertia(2.0 * radius[i]);
+    }
+  }
+
   /// Appends `count` owned particles with every field zero, to be filled by the caller (migration).
   void append_owned(std::size_t count) {
     clear_ghosts();
@@ -107,38 +119,47 @@ struct ParticleStore {
 
 /// The transfers that move per-particle fields between stores, ranks and files (a bit set).
 enum ParticleTransfer : unsigned {
-  kHaloBuild = 1u << 0,   ///< to a new ghost at a rebuild (its image offset comes from the halo plan instead)
-  kForward = 1u << 1,     ///< source → ghost every step, the subset the scene's laws read (forward_fields)
-  kReverse = 1u << 2,     ///< ghost → source every step, added
-  kMigrate = 1u << 3,     ///< an owned particle moving to another rank
-  kCheckpoint = 1u << 4,  ///< kept in a checkpoint (io/Checkpoint.cpp; radius as the diameter)
-  kGather = 1u << 5,      ///< in a gathered ParticleState (final and last good state; radius as the diameter)
-  kFrames = 1u << 6,      ///< written to the run file's trajectory frames (io/RunFile.cpp)
+  kHaloBuild = 1u << 0,        ///< to a new ghost at a rebuild (its image offset comes from the halo plan instead)
+  kForward = 1u << 1,          ///< source → ghost every step, the subset the scene's laws read (forward_fields)
+  kReverse = 1u << 2,          ///< ghost → source every step, added
+  kMigrate = 1u << 3,          ///< an owned particle moving to another rank
+  kCheckpoint = 1u << 4,       ///< kept in a checkpoint as particles/<stored name> (io/Checkpoint.cpp)
+  kGather = 1u << 5,           ///< in a gathered ParticleState (final and last good state; radius as the diameter)
+  kFrames = 1u << 6,           ///< a time series of the run file's frames, particles/all/<stored name> (io/RunFile.cpp)
+  kRunFileConstant = 1u << 7,  ///< written once, at the run file's creation, as particles/all/<stored name>
 };
 
-/// One per-particle field: its name, its array in the store and the transfers that carry it. The element type
-/// (Vec3, double, std::int64_t, Int3) travels as its own bytes: ids and images as integers.
+/// One per-particle field: its name, its array in the store, the transfers that carry it and, for a field a file
+/// keeps, its dataset's name there (docs/output.md) and the factor the file holds it with. The element type (Vec3,
+/// double, std::int64_t, Int3) travels as its own bytes: ids and images as integers.
 template <class T>
 struct ParticleField {
   const char* name;
   std::vector<T> ParticleStore::*data;
   unsigned transfers;
+  const char* stored_name = nullptr;  ///< in checkpoint.h5 and run.h5 (kCheckpoint, kFrames, kRunFileConstant)
+  double stored_scale = 1.0;          ///< the file holds stored_scale × the value (the radius as the diameter)
   using value_type = T;
 };
 
-/// The one declaration of the per-particle fields. Order is the wire order of every packed block.
+/// The one declaration of the per-particle fields. Order is the wire order of every packed block (and the order of
+/// the fields in a file's records).
 inline constexpr auto kParticleFields = std::tuple{
-    ParticleField<Vec3>{"x", &ParticleStore::x, kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames},
-    ParticleField<Vec3>{"v", &ParticleStore::v, kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames},
+    ParticleField<Vec3>{"x", &ParticleStore::x, kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames,
+                        "position"},
+    ParticleField<Vec3>{"v", &ParticleStore::v, kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames,
+                        "velocity"},
     ParticleField<Vec3>{"omega", &ParticleStore::omega,
-                        kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames},
-    ParticleField<Vec3>{"force", &ParticleStore::force, kReverse | kCheckpoint | kFrames},
-    ParticleField<Vec3>{"torque", &ParticleStore::torque, kReverse | kCheckpoint},
-    ParticleField<double>{"radius", &ParticleStore::radius, kHaloBuild | kMigrate | kCheckpoint | kGather | kFrames},
+                        kHaloBuild | kForward | kMigrate | kCheckpoint | kGather | kFrames, "angular_velocity"},
+    ParticleField<Vec3>{"force", &ParticleStore::force, kReverse | kCheckpoint | kFrames, "force"},
+    ParticleField<Vec3>{"torque", &ParticleStore::torque, kReverse | kCheckpoint, "torque"},
+    ParticleField<double>{"radius", &ParticleStore::radius,
+                          kHaloBuild | kMigrate | kCheckpoint | kGather | kRunFileConstant, "diameter", 2.0},
     ParticleField<double>{"inv_mass", &ParticleStore::inv_mass, kHaloBuild | kMigrate},
     ParticleField<double>{"inv_inertia", &ParticleStore::inv_inertia, kHaloBuild | kMigrate},
-    ParticleField<std::int64_t>{"id", &ParticleStore::id, kHaloBuild | kMigrate | kCheckpoint | kGather | kFrames},
-    ParticleField<Int3>{"image", &ParticleStore::image, kMigrate | kCheckpoint | kFrames},
+    ParticleField<std::int64_t>{"id", &ParticleStore::id,
+                                kHaloBuild | kMigrate | kCheckpoint | kGather | kRunFileConstant, "id"},
+    ParticleField<Int3>{"image", &ParticleStore::image, kMigrate | kCheckpoint | kFrames, "image"},
 };
 inline constexpr std::size_t kParticleFieldCount = std::tuple_size_v<decltype(kParticleFields)>;
 
@@ -175,6 +196,16 @@ constexpr FieldSet field_bit(std::string_view name) {
 template <class F>
 void ParticleStore::for_each_field(F&& f) {
   for_each_particle_field([&](const auto& field, std::size_t) { f(this->*field.data); });
+}
+
+inline ParticleStore ParticleStore::owned_copy() const {
+  ParticleStore copy;
+  for_each_particle_field([&](const auto& field, std::size_t) {
+    const auto& values = this->*field.data;
+    (copy.*field.data).assign(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(n_owned_));
+  });
+  copy.n_owned_ = n_owned_;
+  return copy;
 }
 
 }  // namespace rheodem::core

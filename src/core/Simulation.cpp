@@ -74,13 +74,11 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
 Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoint& state, Exchange& exchange)
     : params_(params), box_(Box::from_state(state.rebuild_box)), exchange_(exchange) {
   if (!(params_.dt > 0.0)) throw std::invalid_argument("time step must be positive");
-  const std::size_t n = state.id.size();
+  const std::size_t n = state.particles.n_owned();
+  store_ = state.particles;
+  std::copy(state.x_rebuild.begin(), state.x_rebuild.end(), store_.x.begin());
   double r_max = 0.0;
-  for (std::size_t i = 0; i < n; ++i) {
-    store_.add_owned({state.id[i], state.diameter[i], state.x_rebuild[i], state.v[i], state.omega[i]});
-    store_.image[i] = state.image[i];
-    r_max = std::max(r_max, 0.5 * state.diameter[i]);
-  }
+  for (std::size_t i = 0; i < n; ++i) r_max = std::max(r_max, store_.radius[i]);
   r_max_ = exchange_.max_all(r_max);
   h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
   check_box_size();
@@ -91,11 +89,7 @@ Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoin
   rebuilds_ = state.rebuilds;
   step_ = state.step;
   box_ = Box::from_state(state.box);
-  for (std::size_t i = 0; i < n; ++i) {
-    store_.x[i] = state.x[i];
-    store_.force[i] = state.force[i];
-    store_.torque[i] = state.torque[i];
-  }
+  std::copy(state.particles.x.begin(), state.particles.x.end(), store_.x.begin());
   // The last evaluation's largest overlap belongs to the rank owning its pair's row particle (the one that would
   // have found it), so that exactly one rank names the pair if the check fails.
   bool worst_here = false;
@@ -119,20 +113,8 @@ SimulationCheckpoint Simulation::checkpoint() const {
   c.rebuilds = rebuilds_;
   c.box = box_.state();
   c.rebuild_box = rebuild_box_.state();
-  const std::size_t n = store_.n_owned();
-  c.id.assign(store_.id.begin(), store_.id.begin() + static_cast<std::ptrdiff_t>(n));
-  c.diameter.resize(n);
-  for (std::size_t i = 0; i < n; ++i) c.diameter[i] = 2.0 * store_.radius[i];
-  auto owned = [n](const std::vector<Vec3>& field) {
-    return std::vector<Vec3>(field.begin(), field.begin() + static_cast<std::ptrdiff_t>(n));
-  };
-  c.x = owned(store_.x);
+  c.particles = store_.owned_copy();
   c.x_rebuild = rebuild_x_;
-  c.v = owned(store_.v);
-  c.omega = owned(store_.omega);
-  c.force = owned(store_.force);
-  c.torque = owned(store_.torque);
-  c.image.assign(store_.image.begin(), store_.image.begin() + static_cast<std::ptrdiff_t>(n));
   // Every entry with any bit set (a −0.0 too), so that the restored list is the same bits.
   for (std::size_t i = 0; i < list_.rows(); ++i) {
     for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {

@@ -106,11 +106,10 @@ struct SimulationCheckpoint {
   std::int64_t rebuilds = 0;
   BoxState box;          ///< now
   BoxState rebuild_box;  ///< at the last neighbour-list build
-  // Owned particles, in store order.
-  std::vector<std::int64_t> id;
-  std::vector<double> diameter;
-  std::vector<Vec3> x, x_rebuild, v, omega, force, torque;
-  std::vector<Int3> image;
+  /// Owned particles, in store order: the fields of kParticleFields a checkpoint keeps (kCheckpoint); the others
+  /// follow from them (ParticleStore::derive_masses).
+  ParticleStore particles;
+  std::vector<Vec3> x_rebuild;  ///< their positions at the last build
   /// Tangential contact history u^t of the pairs whose smaller id is owned here.
   std::vector<std::pair<PairKey, Vec3>> history;
   /// The last force evaluation's largest overlap (checked at the next step) and its pair's ids.

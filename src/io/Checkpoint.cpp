@@ -10,6 +10,7 @@
 
 #include "comm/MpiContext.hpp"
 #include "io/Hdf5.hpp"
+#include "io/StoredField.hpp"
 
 namespace rheodem::io {
 
@@ -37,11 +38,8 @@ core::BoxState box_from_record(const std::vector<double>& r) {
   return b;
 }
 
-std::vector<double> flatten(const std::vector<core::Vec3>& v) {
-  std::vector<double> out(3 * v.size());
-  for (std::size_t i = 0; i < v.size(); ++i) out[3 * i] = v[i].x, out[3 * i + 1] = v[i].y, out[3 * i + 2] = v[i].z;
-  return out;
-}
+/// The positions at the last rebuild: the one per-particle dataset besides the table's fields (the engine's own).
+constexpr const char* kRebuildPositionName = "position_at_rebuild";
 
 /// Every rank throws the first failing rank's message together (comm::first_error).
 void agree(MPI_Comm comm, const std::string& error) {
@@ -145,28 +143,27 @@ void write_box(hid_t file, const core::SimulationCheckpoint& local, bool root) {
                  H5T_NATIVE_DOUBLE, true);
 }
 
+/// The dataset `name` of all ranks' particles, this rank's rows [offset, offset + n) from values[0, n).
+template <class T>
+void write_particle_rows(hid_t particles, const char* name, const std::vector<T>& values, double scale,
+                         const RankBlock& block, hsize_t n) {
+  using S = StoredElement<T>;
+  const auto numbers = to_stored(values, n, scale);
+  h5::write_rows(particles, name, S::file_type(), stored_shape<T>(block.total), block.offset, n, numbers.data(),
+                 S::memory_type(), true);
+}
+
 void write_particles(MPI_Comm comm, hid_t file, const core::SimulationCheckpoint& local, bool root) {
-  const hsize_t n = local.id.size();
+  const hsize_t n = local.particles.n_owned();
   const RankBlock block = rank_block(comm, static_cast<std::int64_t>(n));
-  const hsize_t offset = block.offset, total = block.total;
-  h5::write_attribute(file, "particles", static_cast<std::int64_t>(total));
+  h5::write_attribute(file, "particles", static_cast<std::int64_t>(block.total));
   const h5::Handle particles = h5::create_group(file, "particles");
   write_rank_counts(particles, block.counts, root);
-  h5::write_rows(particles, "id", H5T_STD_I64LE, {total}, offset, n, local.id.data(), H5T_NATIVE_INT64, true);
-  h5::write_rows(particles, "diameter", H5T_IEEE_F64LE, {total}, offset, n, local.diameter.data(), H5T_NATIVE_DOUBLE,
-                 true);
-  const std::pair<const char*, const std::vector<core::Vec3>*> vectors[] = {
-      {"position", &local.x},  {"position_at_rebuild", &local.x_rebuild},
-      {"velocity", &local.v},  {"angular_velocity", &local.omega},
-      {"force", &local.force}, {"torque", &local.torque}};
-  for (const auto& [name, field] : vectors) {
-    const std::vector<double> flat = flatten(*field);
-    h5::write_rows(particles, name, H5T_IEEE_F64LE, {total, 3}, offset, n, flat.data(), H5T_NATIVE_DOUBLE, true);
-  }
-  std::vector<std::int32_t> image(3 * n);
-  for (std::size_t i = 0; i < n; ++i)
-    image[3 * i] = local.image[i].x, image[3 * i + 1] = local.image[i].y, image[3 * i + 2] = local.image[i].z;
-  h5::write_rows(particles, "image", H5T_STD_I32LE, {total, 3}, offset, n, image.data(), H5T_NATIVE_INT32, true);
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    if (field.transfers & core::kCheckpoint)
+      write_particle_rows(particles, field.stored_name, local.particles.*field.data, field.stored_scale, block, n);
+  });
+  write_particle_rows(particles, kRebuildPositionName, local.x_rebuild, 1.0, block, n);
 }
 
 void write_contact_history(MPI_Comm comm, hid_t file, const core::SimulationCheckpoint& local, bool root) {
@@ -284,10 +281,6 @@ hsize_t block_begin(const std::vector<std::int64_t>& counts, int rank) {
   return begin;
 }
 
-constexpr int kParticleVectors = 6;
-constexpr const char* kParticleVectorNames[kParticleVectors] = {
-    "position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque"};
-
 /// particles/rank_counts, checked against the particle count, and the shapes of the particle datasets.
 std::vector<std::int64_t> read_particle_counts(hid_t particles, const CheckpointMeta& meta) {
   const auto n_total = static_cast<hsize_t>(meta.particles);
@@ -301,62 +294,77 @@ std::vector<std::int64_t> read_particle_counts(hid_t particles, const Checkpoint
   if (sum != meta.particles)
     throw h5::Error("the rank blocks hold " + std::to_string(sum) + " particles, not " +
                     std::to_string(meta.particles));
-  for (const char* name : {"id", "diameter"}) require_shape(particles, name, {n_total});
-  for (const char* name :
-       {"position", "position_at_rebuild", "velocity", "angular_velocity", "force", "torque", "image"})
-    require_shape(particles, name, {n_total, 3});
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    using T = typename std::remove_cvref_t<decltype(field)>::value_type;
+    if (field.transfers & core::kCheckpoint) require_shape(particles, field.stored_name, stored_shape<T>(n_total));
+  });
+  require_shape(particles, kRebuildPositionName, stored_shape<core::Vec3>(n_total));
   return counts;
+}
+
+/// values[0, rows) from rows [begin, begin + rows) of the dataset `name`.
+template <class T>
+void read_particle_rows(hid_t particles, const char* name, hsize_t begin, hsize_t rows, double scale,
+                        std::vector<T>& values) {
+  using S = StoredElement<T>;
+  std::vector<typename S::Number> numbers(rows * S::kWidth);
+  h5::read_rows(particles, name, begin, rows, numbers.data(), S::memory_type());
+  values.resize(rows);
+  from_stored(values, 0, rows, std::move(numbers), scale);
 }
 
 /// Rows [begin, begin + rows) of the particle datasets.
 struct ParticleRows {
-  std::vector<std::int64_t> id;
-  std::vector<double> diameter;
-  std::vector<std::int32_t> image;
-  std::vector<double> fields[kParticleVectors];  ///< kParticleVectorNames, 3 numbers a particle
-  core::Vec3 vector(int f, std::size_t i) const {
-    return {fields[f][3 * i], fields[f][3 * i + 1], fields[f][3 * i + 2]};
-  }
+  core::ParticleStore store;  ///< the fields the checkpoint keeps, and the masses derived from them
+  std::vector<core::Vec3> x_rebuild;
 };
 ParticleRows read_particle_rows(hid_t particles, hsize_t begin, hsize_t rows) {
   ParticleRows p;
-  p.id.resize(rows), p.diameter.resize(rows), p.image.resize(3 * rows);
-  h5::read_rows(particles, "id", begin, rows, p.id.data(), H5T_NATIVE_INT64);
-  h5::read_rows(particles, "diameter", begin, rows, p.diameter.data(), H5T_NATIVE_DOUBLE);
-  h5::read_rows(particles, "image", begin, rows, p.image.data(), H5T_NATIVE_INT32);
-  for (int f = 0; f < kParticleVectors; ++f) {
-    p.fields[f].resize(3 * rows);
-    h5::read_rows(particles, kParticleVectorNames[f], begin, rows, p.fields[f].data(), H5T_NATIVE_DOUBLE);
-  }
+  p.store.append_owned(rows);
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    if (field.transfers & core::kCheckpoint)
+      read_particle_rows(particles, field.stored_name, begin, rows, field.stored_scale, p.store.*field.data);
+  });
+  read_particle_rows(particles, kRebuildPositionName, begin, rows, 1.0, p.x_rebuild);
+  p.store.derive_masses();
   return p;
+}
+
+/// Throws unless every number particle i holds is finite and its diameter positive.
+void check_particle(const ParticleRows& p, std::size_t i) {
+  const core::ParticleStore& s = p.store;
+  if (!(s.radius[i] > 0.0) || !std::isfinite(s.radius[i]))
+    throw h5::Error("particle " + std::to_string(s.id[i]) + " has diameter " + std::to_string(2.0 * s.radius[i]));
+  auto require_finite = [&](const core::Vec3& v, const char* name) {
+    if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
+      throw h5::Error("particle " + std::to_string(s.id[i]) + " has a non-finite " + name);
+  };
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    using T = typename std::remove_cvref_t<decltype(field)>::value_type;
+    if constexpr (std::is_same_v<T, core::Vec3>)
+      if (field.transfers & core::kCheckpoint) require_finite((s.*field.data)[i], field.stored_name);
+  });
+  require_finite(p.x_rebuild[i], kRebuildPositionName);
 }
 
 /// Checks every row and keeps those of this rank (all of its block on the same layout, else those `owns` takes)
 /// in `c`; returns the ids kept.
-std::unordered_set<std::int64_t> keep_particles(const ParticleRows& p, bool same_layout,
+std::unordered_set<std::int64_t> keep_particles(ParticleRows p, bool same_layout,
                                                 const std::function<bool(const core::Vec3&, const core::Box&)>& owns,
                                                 core::SimulationCheckpoint& c) {
   const core::Box rebuild_box = core::Box::from_state(c.rebuild_box);
   std::unordered_set<std::int64_t> mine;
-  for (std::size_t i = 0; i < p.id.size(); ++i) {
-    if (!(p.diameter[i] > 0.0) || !std::isfinite(p.diameter[i]))
-      throw h5::Error("particle " + std::to_string(p.id[i]) + " has diameter " + std::to_string(p.diameter[i]));
-    for (int f = 0; f < kParticleVectors; ++f)
-      for (int a = 0; a < 3; ++a)
-        if (!std::isfinite(p.fields[f][3 * i + static_cast<std::size_t>(a)]))
-          throw h5::Error("particle " + std::to_string(p.id[i]) + " has a non-finite " + kParticleVectorNames[f]);
-    if (!same_layout && !owns(p.vector(1, i), rebuild_box)) continue;
-    if (!mine.insert(p.id[i]).second) throw h5::Error("particle id " + std::to_string(p.id[i]) + " appears twice");
-    c.id.push_back(p.id[i]);
-    c.diameter.push_back(p.diameter[i]);
-    c.x.push_back(p.vector(0, i));
-    c.x_rebuild.push_back(p.vector(1, i));
-    c.v.push_back(p.vector(2, i));
-    c.omega.push_back(p.vector(3, i));
-    c.force.push_back(p.vector(4, i));
-    c.torque.push_back(p.vector(5, i));
-    c.image.push_back({p.image[3 * i], p.image[3 * i + 1], p.image[3 * i + 2]});
+  std::vector<std::size_t> keep;
+  for (std::size_t i = 0; i < p.store.n_owned(); ++i) {
+    check_particle(p, i);
+    if (!same_layout && !owns(p.x_rebuild[i], rebuild_box)) continue;
+    const std::int64_t id = p.store.id[i];
+    if (!mine.insert(id).second) throw h5::Error("particle id " + std::to_string(id) + " appears twice");
+    keep.push_back(i);
   }
+  p.store.keep_owned(keep);
+  c.particles = std::move(p.store);
+  for (const std::size_t i : keep) c.x_rebuild.push_back(p.x_rebuild[i]);
   return mine;
 }
 
@@ -533,7 +541,7 @@ RestoredState read_checkpoint(MPI_Comm comm, const std::string& path,
   }
   agree(comm, error);
   // Every particle must have found exactly one owner.
-  std::int64_t kept = static_cast<std::int64_t>(out.local.id.size()), total = 0;
+  std::int64_t kept = static_cast<std::int64_t>(out.local.particles.n_owned()), total = 0;
   MPI_Allreduce(&kept, &total, 1, MPI_INT64_T, MPI_SUM, comm);
   if (total != expected)
     throw CheckpointError(

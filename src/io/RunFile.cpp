@@ -9,6 +9,8 @@
 #include <numeric>
 #include <set>
 
+#include "io/StoredField.hpp"
+
 namespace rheodem::io {
 
 namespace {
@@ -16,6 +18,25 @@ namespace {
 #ifndef RHEODEM_VERSION
 #define RHEODEM_VERSION "unknown"
 #endif
+
+/// The name of the first field of the frames: its series' steps and times are the frames'.
+constexpr const char* first_frame_field() {
+  const char* name = nullptr;
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    if (!name && (field.transfers & core::kFrames)) name = field.stored_name;
+  });
+  return name;
+}
+
+/// Column `offset` .. offset + width − 1 of `rows` records of `record` numbers, as numbers of type N, into `out`.
+template <class N>
+const N* column_of(const std::vector<double>& rows, std::size_t n, std::size_t record, std::size_t offset,
+                   std::size_t width, std::vector<N>& out) {
+  out.resize(width * n);
+  for (std::size_t r = 0; r < n; ++r)
+    for (std::size_t a = 0; a < width; ++a) out[width * r + a] = static_cast<N>(rows[r * record + offset + a]);
+  return out.data();
+}
 
 std::vector<double> allgather(MPI_Comm comm, const std::vector<double>& mine) {
   int size = 1;
@@ -127,14 +148,14 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
   const h5::Handle all = h5::open_group(file_, "particles/all");
   const h5::Handle box = h5::open_group(all, "box");
   box_ = open_series(box, "edges", resume_step);
-  position_ = open_series(all, "position", resume_step);
-  image_ = open_series(all, "image", resume_step);
-  velocity_ = open_series(all, "velocity", resume_step);
-  omega_ = open_series(all, "angular_velocity", resume_step);
-  force_ = open_series(all, "force", resume_step);
-  frames_ = static_cast<std::int64_t>(position_.step.records());
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    if (field.transfers & core::kFrames) frame_series_.push_back(open_series(all, field.stored_name, resume_step));
+  });
+  const Series& first = frame_series_.front();
+  frames_ = static_cast<std::int64_t>(first.step.records());
   frame_times_.resize(static_cast<std::size_t>(frames_));
-  h5::read_rows(all, "position/time", 0, position_.time.records(), frame_times_.data(), H5T_NATIVE_DOUBLE);
+  h5::read_rows(all, std::string(first_frame_field()) + "/time", 0, first.time.records(), frame_times_.data(),
+                H5T_NATIVE_DOUBLE);
   const h5::Handle observables = h5::open_group(file_, "observables");
   stress_contact_ = open_series(observables, "stress_contact", resume_step);
   stress_fluid_ = open_series(observables, "stress_fluid", resume_step);
@@ -224,30 +245,40 @@ RunFile::RunFile(MPI_Comm comm, const std::string& path, const core::ParticleSto
     h5::write_attribute(box, "boundary", std::span<const std::string>(periodic));
     box_ = make_series(box, "edges", H5T_IEEE_F64LE, {3, 3});
   }
-  position_ = make_series(all, "position", H5T_IEEE_F64LE, {n, 3});
-  image_ = make_series(all, "image", H5T_STD_I32LE, {n, 3});
-  velocity_ = make_series(all, "velocity", H5T_IEEE_F64LE, {n, 3});
-  omega_ = make_series(all, "angular_velocity", H5T_IEEE_F64LE, {n, 3});
-  force_ = make_series(all, "force", H5T_IEEE_F64LE, {n, 3});
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    using T = typename std::remove_cvref_t<decltype(field)>::value_type;
+    using S = StoredElement<T>;
+    if (field.transfers & core::kFrames)
+      frame_series_.push_back(make_series(all, field.stored_name, S::file_type(), stored_shape<T>(n)));
+  });
 
-  // Time-independent: id, diameter and species (index of the diameter among the distinct diameters, ascending).
-  const std::vector<double> fixed = to_writers(
-      store, 1, [](const core::ParticleStore& s, std::size_t i, double* out) { out[0] = 2.0 * s.radius[i]; });
-  const std::vector<double> every_diameter = allgather(comm_, fixed);
+  // Time-independent (H5MD time-independent data, plain [N] datasets, each rank its rows): the kRunFileConstant
+  // fields (id, diameter) and species (index of the diameter among the distinct diameters, ascending).
+  constexpr std::size_t kConstantWidth = stored_width(core::kRunFileConstant);
+  const std::vector<double> constant =
+      to_writers(store, kConstantWidth, [](const core::ParticleStore& s, std::size_t i, double* out) {
+        stored_record(s, core::kRunFileConstant, i, out);
+      });
+  std::size_t offset = 0;
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    using T = typename std::remove_cvref_t<decltype(field)>::value_type;
+    using S = StoredElement<T>;
+    if (!(field.transfers & core::kRunFileConstant)) return;
+    std::vector<typename S::Number> column;
+    h5::write_rows(all, field.stored_name, S::file_type(), stored_shape<T>(n), row_begin_, rows,
+                   column_of(constant, rows, kConstantWidth, offset, S::kWidth, column), S::memory_type());
+    offset += S::kWidth;
+  });
+  std::vector<double> diameter;
+  column_of(constant, rows, kConstantWidth, stored_offset(core::kRunFileConstant, core::field_bit("radius")), 1,
+            diameter);
+  const std::vector<double> every_diameter = allgather(comm_, diameter);
   std::set<double> distinct(every_diameter.begin(), every_diameter.end());
   const std::vector<double> sizes(distinct.begin(), distinct.end());
   std::vector<std::int32_t> species(rows);
-  std::vector<std::int64_t> id_rows(ids_.begin() + static_cast<std::ptrdiff_t>(row_begin_),
-                                    ids_.begin() + static_cast<std::ptrdiff_t>(row_end_));
   for (std::size_t k = 0; k < rows; ++k)
-    species[k] = static_cast<std::int32_t>(std::lower_bound(sizes.begin(), sizes.end(), fixed[k]) - sizes.begin());
-  // Plain [N] datasets (H5MD time-independent data), each rank its rows.
-  auto write_fixed = [&](const char* name, hid_t file_type, hid_t memory_type, const void* data) {
-    h5::write_rows(all, name, file_type, {n}, row_begin_, rows, data, memory_type);
-  };
-  write_fixed("id", H5T_STD_I64LE, H5T_NATIVE_INT64, id_rows.data());
-  write_fixed("diameter", H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, fixed.data());
-  write_fixed("species", H5T_STD_I32LE, H5T_NATIVE_INT32, species.data());
+    species[k] = static_cast<std::int32_t>(std::lower_bound(sizes.begin(), sizes.end(), diameter[k]) - sizes.begin());
+  h5::write_rows(all, "species", H5T_STD_I32LE, {n}, row_begin_, rows, species.data(), H5T_NATIVE_INT32);
 
   const h5::Handle observables = h5::create_group(file_, "observables");
   stress_contact_ = make_series(observables, "stress_contact", H5T_IEEE_F64LE, {3, 3});
@@ -385,30 +416,36 @@ void throw_injected_write_failure(int rank, std::int64_t frame) {
                     " failed (injected by RHEODEM_INJECT_WRITE_FAILURE)");
 }
 
-void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store) {
-  constexpr std::size_t kWidth = 15;  // x, image, v, ω, f
-  const std::vector<double> rows =
-      to_writers(store, kWidth, [](const core::ParticleStore& s, std::size_t i, double* out) {
-        const core::Vec3 fields[5] = {
-            s.x[i],
-            {static_cast<double>(s.image[i].x), static_cast<double>(s.image[i].y), static_cast<double>(s.image[i].z)},
-            s.v[i],
-            s.omega[i],
-            s.force[i]};
-        for (const core::Vec3& f : fields) *out++ = f.x, *out++ = f.y, *out++ = f.z;
-      });
+template <class N>
+std::vector<N>& RunFile::column_buffer() {
+  if constexpr (std::is_same_v<N, double>)
+    return double_column_;
+  else if constexpr (std::is_same_v<N, std::int32_t>)
+    return int32_column_;
+  else
+    return int64_column_;
+}
+
+void RunFile::append_frame_fields(std::int64_t step, double time, const std::vector<double>& rows) {
+  constexpr std::size_t kWidth = stored_width(core::kFrames);
   const std::size_t n = row_end_ - row_begin_;
-  std::vector<double>& field = field_;
-  std::vector<std::int32_t>& image = image_rows_;
-  field.resize(3 * n);
-  image.resize(3 * n);
-  auto column = [&](std::size_t first) {
-    for (std::size_t r = 0; r < n; ++r)
-      for (std::size_t a = 0; a < 3; ++a) field[3 * r + a] = rows[r * kWidth + first + a];
-    return field.data();
-  };
-  for (std::size_t r = 0; r < n; ++r)
-    for (std::size_t a = 0; a < 3; ++a) image[3 * r + a] = static_cast<std::int32_t>(rows[r * kWidth + 3 + a]);
+  std::size_t offset = 0, series = 0;
+  core::for_each_particle_field([&](const auto& field, std::size_t) {
+    using S = StoredOf<decltype(field)>;
+    if (!(field.transfers & core::kFrames)) return;
+    Series& s = frame_series_[series++];
+    append_time(s, step, time);
+    s.value.append(column_of(rows, n, kWidth, offset, S::kWidth, column_buffer<typename S::Number>()), row_begin_, n,
+                   S::memory_type());
+    offset += S::kWidth;
+  });
+}
+
+void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, const core::ParticleStore& store) {
+  constexpr std::size_t kWidth = stored_width(core::kFrames);
+  const std::vector<double>& rows = to_writers(
+      store, kWidth,
+      [](const core::ParticleStore& s, std::size_t i, double* out) { stored_record(s, core::kFrames, i, out); });
   // Here, between the exchange and the collective writes, a rank that fails leaves the others inside a collective
   // call: the failure the error path must survive (tests/h5/test_failures.py injects it).
   throw_injected_write_failure(rank_, frames_);
@@ -418,12 +455,7 @@ void RunFile::write_frame(std::int64_t step, double time, const core::Box& box, 
   const double edges[9] = {l.x, 0.0, 0.0, box.tilt(), l.y, 0.0, 0.0, 0.0, l.z};
   append_time(box_, step, time);
   box_.value.append(edges, 0, rank_ == 0 ? 3 : 0, H5T_NATIVE_DOUBLE);
-  for (Series* s : {&position_, &image_, &velocity_, &omega_, &force_}) append_time(*s, step, time);
-  position_.value.append(column(0), row_begin_, n, H5T_NATIVE_DOUBLE);
-  image_.value.append(image.data(), row_begin_, n, H5T_NATIVE_INT32);
-  velocity_.value.append(column(6), row_begin_, n, H5T_NATIVE_DOUBLE);
-  omega_.value.append(column(9), row_begin_, n, H5T_NATIVE_DOUBLE);
-  force_.value.append(column(12), row_begin_, n, H5T_NATIVE_DOUBLE);
+  append_frame_fields(step, time, rows);
   ++frames_;
   frame_times_.push_back(time);
 }

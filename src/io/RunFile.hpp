@@ -111,7 +111,8 @@ class RunFile {
   PairSeries pairs_;
   std::int64_t pair_frames_ = 0;
 
-  Series box_, position_, image_, velocity_, omega_, force_;
+  Series box_;
+  std::vector<Series> frame_series_;  ///< one per field of kParticleFields with kFrames, in table order
   Series stress_contact_, stress_fluid_, stress_kinetic_, stress_total_, strain_, contacts_, lubricated_;
   Series energy_;  ///< the energy terms of §M15 per sample (docs/output.md)
 
@@ -122,9 +123,16 @@ class RunFile {
   template <class Pack>
   const std::vector<double>& to_writers(const core::ParticleStore& store, std::size_t width, Pack pack);
 
+  /// Appends one frame of each kFrames field from `rows` (their records, as to_writers returns them).
+  void append_frame_fields(std::int64_t step, double time, const std::vector<double>& rows);
+  /// The reused column buffer for numbers of type N.
+  template <class N>
+  std::vector<N>& column_buffer();
+
   // Per-frame buffers, kept: fresh multi-MB allocations per frame cost more in page faults than the write itself.
-  std::vector<double> rows_, field_;
-  std::vector<std::int32_t> image_rows_;
+  std::vector<double> rows_, double_column_;
+  std::vector<std::int32_t> int32_column_;
+  std::vector<std::int64_t> int64_column_;
   std::vector<std::size_t> row_of_;
   std::vector<int> dest_;
 };
