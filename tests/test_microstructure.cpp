@@ -136,7 +136,7 @@ TEST_CASE("radial histograms put pairs at known angles into the right bins, both
   f.relative_velocity[3] = unit_at(80.0) + Vec3{gammadot * std::sin(275.0 * std::numbers::pi / 180.0) * 1.01, 0.0, 0.0};
 
   analysis::RadialSums sums(bins);
-  analysis::add_radial(sums, f, unit_diameter, gammadot, 0.05);
+  analysis::add_radial(sums, f, unit_diameter, core::Box({10.0, 10.0, 10.0}, gammadot), 0.05);
   for (std::size_t b = 0; b < bins; ++b) {
     INFO("bin " << b);
     const double contacts = b == 3 || b == 21 ? 2.0 : (b == 12 || b == 30 ? 1.0 : 0.0);

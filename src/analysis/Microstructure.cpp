@@ -62,7 +62,8 @@ double RadialSums::centre(std::size_t bin) const {
   return (static_cast<double>(bin) + 0.5) * 2.0 * std::numbers::pi / static_cast<double>(bins());
 }
 
-void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, double gammadot, double h_out) {
+void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, const core::Box& flow,
+                double h_out) {
   for (std::size_t p = 0; p < frame.size(); ++p) {
     const double di = diameter(frame.id_i[p]), dj = diameter(frame.id_j[p]);
     const Network network = network_of(frame.gap[p], di * dj / (di + dj), h_out);
@@ -80,10 +81,8 @@ void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diam
       }
     }
     const double r_y = n.y * (frame.gap[p] + 0.5 * (di + dj));
-    // Less the streaming part u(y_i) − u(y_j) = γ̇ r_y e_x: the difference of core::Box::streaming_velocity at the
-    // two centres (§M7), formed from r_y alone, exactly (a pair record holds no absolute positions).
-    Vec3 dv = frame.relative_velocity[p];
-    dv.x -= gammadot * r_y;
+    // Less the streaming part u(y_i) − u(y_j) (§M7).
+    const Vec3 dv = frame.relative_velocity[p] - flow.streaming_velocity_difference(r_y);
     if (dv.x == 0.0 && dv.y == 0.0) continue;
     const double phi = std::atan2(dv.y, dv.x);
     sums.velocity_pairs[sums.bin_of(phi)] += 1.0;

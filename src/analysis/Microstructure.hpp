@@ -12,6 +12,7 @@
 #include <span>
 #include <vector>
 
+#include "core/Box.hpp"
 #include "core/Vec3.hpp"
 
 namespace rheodem::analysis {
@@ -64,7 +65,9 @@ struct RadialSums {
 };
 
 /// Adds one frame. v'_i − v'_j = (v_i − v_j) − γ̇ (r_ij · e_y) e_x with r_ij = n_ij (h + a_i + a_j).
-void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, double gammadot, double h_out);
+/// `flow`: the run's box, for its streaming velocity.
+void add_radial(RadialSums& sums, const PairFrame& frame, const DiameterOf& diameter, const core::Box& flow,
+                double h_out);
 
 /// Velocity correlation c(r) = Σ_{i<j} v̄_i·v̄_j δ(r_ij − r) / Σ_{i<j} δ(r_ij − r), with cell binning: the velocities
 /// are summed on a periodic grid of cells in the fractional coordinates of the (sheared) cell, the grid's

@@ -168,12 +168,13 @@ void pair_frame_rows(comm::MpiContext& mpi, const OpenRun& run, const SteadyFram
   fabric_rows.assign(frames.pair.size() * analysis::kFabricRowWidth, 0.0);
   radial_rows.assign(frames.pair.size() * radial_width, 0.0);
   const analysis::DiameterOf diameter = [&info](std::int64_t id) { return info.diameter_of(id); };
+  const core::Box flow(info.lengths, info.scene.gammadot_hat);
   round_robin(mpi, frames.pair.size(), input, [&](std::size_t q) {
     const analysis::PairFrame frame = io::read_pair_frame(run.file, info, frames.pair[q]);
     analysis::fabric_row(analysis::fabric(frame, diameter, info.scene.h_outer),
                          std::span(fabric_rows).subspan(q * analysis::kFabricRowWidth, analysis::kFabricRowWidth));
     analysis::RadialSums radial(bins);
-    analysis::add_radial(radial, frame, diameter, info.scene.gammadot_hat, info.scene.h_outer);
+    analysis::add_radial(radial, frame, diameter, flow, info.scene.h_outer);
     analysis::radial_row(radial, std::span(radial_rows).subspan(q * radial_width, radial_width));
   });
   combine(mpi.comm(), fabric_rows);

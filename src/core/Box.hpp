@@ -62,6 +62,9 @@ class Box {
   double y_center() const { return 0.5 * lengths_.y; }
   /// Streaming velocity u(y) = γ̇ (y − y_c) e_x.
   Vec3 streaming_velocity(double y) const { return {shear_rate_ * (y - y_center()), 0.0, 0.0}; }
+  /// u(y_i) − u(y_j) = γ̇ r_y e_x for two centres r_y = y_i − y_j apart (§M7): the difference of
+  /// streaming_velocity formed from the separation alone, exactly (a pair record holds no absolute positions).
+  Vec3 streaming_velocity_difference(double r_y) const { return {shear_rate_ * r_y, 0.0, 0.0}; }
 
   Vec3 to_fractional(const Vec3& x) const {
     const double sy = x.y / lengths_.y;
