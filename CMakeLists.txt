@@ -55,7 +55,11 @@ set_target_properties(METIS::METIS PROPERTIES IMPORTED_LOCATION "${METIS_LIBRARY
 
 add_library(rheodem_comm STATIC
   src/comm/MpiContext.cpp
+  src/comm/DomainDecomposition.cpp
   src/comm/HaloExchange.cpp
+  src/comm/Migration.cpp
+  src/comm/MpiReductions.cpp
+  src/comm/PairResultExchange.cpp
   src/comm/partition_metis.cpp)
 target_link_libraries(rheodem_comm PUBLIC rheodem::core MPI::MPI_CXX PRIVATE rheodem_warnings METIS::METIS)
 add_library(rheodem::comm ALIAS rheodem_comm)

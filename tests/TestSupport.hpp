@@ -7,7 +7,7 @@
 #include <utility>
 #include <vector>
 
-#include "comm/HaloExchange.hpp"
+#include "comm/Communicator.hpp"
 #include "core/Box.hpp"
 #include "core/NeighborList.hpp"
 #include "core/ParticleStore.hpp"
@@ -36,7 +36,7 @@ inline core::Vec3 min_image(const core::Box& box, const core::Vec3& xi, const co
 struct BuiltStore {
   core::ParticleStore store;
   core::NeighborList list;
-  comm::HaloExchange exchange{MPI_COMM_WORLD};
+  comm::Communicator exchange{MPI_COMM_WORLD};
 
   BuiltStore(const std::vector<core::ParticleState>& particles, const core::Box& box, double h_out, double skin) {
     for (const auto& p : particles) store.add_owned(p);
@@ -45,10 +45,10 @@ struct BuiltStore {
   void rebuild(const core::Box& box, double h_out, double skin) {
     store.clear_ghosts();
     core::ContactHistoryMap none;
-    exchange.migrate(store, box, none);
+    exchange.migration().migrate(store, box, none);
     double r_max = 0.0;
     for (std::size_t i = 0; i < store.n_owned(); ++i) r_max = std::max(r_max, store.radius[i]);
-    exchange.build_halo(store, box, core::NeighborList::max_cutoff(r_max, h_out, skin));
+    exchange.halo().build(store, box, core::NeighborList::max_cutoff(r_max, h_out, skin));
     list.build(store, box, h_out, skin);
   }
   /// (smaller id, larger id) -> list entry's (r_ij, v_i - v_j).

@@ -30,7 +30,7 @@ struct Pair {
     core::PairForceStats stats;
     tally = {};
     core::compute_pair_forces(core::kernel_variant(params, true), s, built.list, history, params, &tally, stats);
-    built.exchange.reverse(s);
+    built.exchange.halo().reverse(s);
   }
   /// The power of the pair's forces and torques on both particles, Σ F·v + τ·ω.
   double power() const {
@@ -139,7 +139,7 @@ TEST_CASE("an elastic head-on collision keeps K + U_n in the samples and gives t
   p.contact.mu_p = 0.0;
   p.dt = 0.005;
   p.sample_every = 1;
-  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  comm::Communicator exchange(MPI_COMM_WORLD);
   core::Simulation sim(
       p, core::Box({10.0, 10.0, 10.0}, 0.0),
       {test::particle(0, 1.0, {4.45, 5, 5}, {u, 0, 0}), test::particle(1, 1.0, {5.55, 5, 5}, {-u, 0, 0})}, exchange);
@@ -171,7 +171,7 @@ TEST_CASE("lubrication damping bounds: a light sphere clamped between six heavy 
   {
     const double c = 1.5 * pi * eta * 0.5 / p.fluid.h_inner, m_red = 0.5 * core::sphere_mass(1.0);
     p.dt = 1.5 * m_red / c;
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(
         p, core::Box({10.0, 10.0, 10.0}, 0.0),
         {test::particle(0, 1.0, o), test::particle(1, 1.0, o + Vec3{1.0 + 0.25 * p.fluid.h_inner, 0, 0})}, exchange);
@@ -188,7 +188,7 @@ TEST_CASE("lubrication damping bounds: a light sphere clamped between six heavy 
   std::vector<core::ParticleState> one_axis = {test::particle(0, 0.5, o),
                                                test::particle(1, 1.0, o + Vec3{reach, 0, 0})};
   {
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(p, core::Box({10.0, 10.0, 10.0}, 0.0), one_axis, exchange);
     CHECK(sim.max_lubrication_damping_lower_dt() == Approx(1.5).epsilon(1e-9));
     CHECK(sim.max_lubrication_damping_dt() == Approx(2.0 * 1.5 / 1.125).epsilon(1e-9));
@@ -202,7 +202,7 @@ TEST_CASE("lubrication damping bounds: a light sphere clamped between six heavy 
     }
   }
   try {
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(p, core::Box({10.0, 10.0, 10.0}, 0.0), six, exchange);
     sim.step();  // the initial state's check fails at the first step, which keeps that state as the last good one
     FAIL("six clamped neighbours were accepted");

@@ -65,7 +65,7 @@ TEST_CASE("head-on lubrication approach follows v(h) = v0 + (3 pi eta d_ij^2 / 2
   }
   const io::Scene scene = io::load_scene((dir / "scene.toml").string(), {});
   const auto particles = io::read_particle_csv(scene.initial_file, *scene.box_lengths);
-  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  comm::Communicator exchange(MPI_COMM_WORLD);
   core::Simulation sim(scene.simulation_params(1.0), core::Box(*scene.box_lengths, 0.0), particles, exchange);
 
   const double m_red = 0.5 * core::sphere_mass(1.0), d_ij = 0.5;
@@ -105,7 +105,7 @@ TEST_CASE("a pair across the y boundary sees the Lees-Edwards shifted velocity",
     Vec3 xa{5.0, ya, 5.0}, xb = xa + offset;
     Vec3 va = box.streaming_velocity(xa.y) + fluctuation_a, vb = box.streaming_velocity(xb.y) + fluctuation_b;
     box.wrap(xb, vb);  // B as a user would give it: inside the box, with the velocity of its image
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(p, box, {test::particle(0, 1.0, xa, va, wa), test::particle(1, 1.0, xb, vb, wb)}, exchange);
     const auto& s = sim.store();
     return std::pair{s.force[s.id[0] == 0 ? 0 : 1], s.torque[s.id[0] == 0 ? 0 : 1]};
@@ -124,7 +124,7 @@ TEST_CASE("total momentum is conserved to round-off", "[engine]") {
   p.fluid.eta = 0.01;
   p.dt = 0.01;
   p.skin = 0.02;
-  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  comm::Communicator exchange(MPI_COMM_WORLD);
   core::Simulation sim(p, core::Box(lengths, 0.0), ps, exchange);
   const Vec3 p0 = sim.owned_momentum();
   double scale = 0.0;
@@ -147,7 +147,7 @@ TEST_CASE("contact history survives neighbour-list rebuilds and a box flip", "[e
   std::vector<core::ParticleState> start;
   core::Box box(lengths, gammadot, 0.0);
   {
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation warmup(p, box, ps, exchange);
     while (warmup.box().strain() < 0.48) warmup.step();
     start = warmup.owned_state();
@@ -157,7 +157,7 @@ TEST_CASE("contact history survives neighbour-list rebuilds and a box flip", "[e
     core::SimulationParams q = p;
     q.skin = skin;
     q.sort_every = sort_every;
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(q, box, start, exchange);
     for (int k = 0; k < 400; ++k) sim.step();
     REQUIRE(sim.box().flip_count() == 1);
@@ -180,7 +180,7 @@ TEST_CASE("contact history survives neighbour-list rebuilds and a box flip", "[e
 TEST_CASE("the first force evaluation does not advance the tangential history", "[engine][history]") {
   core::SimulationParams p;
   p.dt = 0.01;
-  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  comm::Communicator exchange(MPI_COMM_WORLD);
   // In contact (overlap 0.01), sliding tangentially at 0.1: F^t must start at zero and grow by k_t v dt per step.
   core::Simulation sim(
       p, core::Box({10, 10, 10}, 0.0),
@@ -235,7 +235,7 @@ TEST_CASE("contacts of particles with ids of 2^32 and more keep their own histor
     core::SimulationParams p;
     p.dt = 0.01;
     p.skin = 0.002;
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(p, core::Box({10, 10, 10}, 0.0),
                          {test::particle(ids[1], 1.0, {2.5, 2, 2}, {0, 0.01, 0}),
                           test::particle(ids[2], 1.0, {3.49, 2, 2}, {0, -0.01, 0}),
@@ -269,7 +269,7 @@ TEST_CASE("unwrapped positions stay continuous through wraps and box flips", "[e
   p.fluid.eta = 0.002;
   p.shear_rate = 0.05;
   p.dt = 0.02;
-  comm::HaloExchange exchange(MPI_COMM_WORLD);
+  comm::Communicator exchange(MPI_COMM_WORLD);
   core::Box box(lengths, p.shear_rate, 0.0);
   std::vector<core::ParticleState> start;
   for (const auto& q : ps) {
@@ -315,7 +315,7 @@ TEST_CASE("deterministic summation: trajectories do not depend on the particles'
     core::SimulationParams q = p;
     q.sort_every = sort_every;
     q.deterministic = deterministic;
-    comm::HaloExchange exchange(MPI_COMM_WORLD);
+    comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(q, box, input, exchange);
     for (int k = 0; k < 600; ++k) sim.step();
     REQUIRE(sim.rebuild_count() > 3);

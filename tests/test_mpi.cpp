@@ -11,7 +11,7 @@
 #include <numeric>
 
 #include "TestSupport.hpp"
-#include "comm/HaloExchange.hpp"
+#include "comm/Communicator.hpp"
 #include "core/Packing.hpp"
 #include "core/Random.hpp"
 
@@ -62,22 +62,22 @@ Comparison compare_runs(const core::SimulationParams& p, const core::Box& box,
   std::vector<core::ParticleState> reference;
   core::Box final_box = box;
   {
-    comm::HaloExchange self(MPI_COMM_SELF);
+    comm::Communicator self(MPI_COMM_SELF);
     core::Simulation serial(p, box, start, self);
     for (int k = 0; k < steps; ++k) serial.step();
     reference = serial.owned_state();
     final_box = serial.box();
     *flips = serial.box().flip_count();
   }
-  comm::HaloExchange world(MPI_COMM_WORLD, decomposition);
+  comm::Communicator world(MPI_COMM_WORLD, decomposition);
   std::vector<core::ParticleState> mine;
   for (const auto& q : start)
-    if (world.owns(q.position, box)) mine.push_back(q);
+    if (world.decomposition().owns(q.position, box)) mine.push_back(q);
   std::int64_t n_mine = static_cast<std::int64_t>(mine.size());
-  REQUIRE(world.sum_all(n_mine) == static_cast<std::int64_t>(start.size()));
+  REQUIRE(world.reductions().sum_all(n_mine) == static_cast<std::int64_t>(start.size()));
   core::Simulation parallel(p, box, mine, world);
   for (int k = 0; k < steps; ++k) parallel.step();
-  if (repartitions) *repartitions = world.repartitions();
+  if (repartitions) *repartitions = world.decomposition().repartitions();
   const auto gathered = comm::gather_particles(MPI_COMM_WORLD, parallel.owned_state());
   Comparison c;
   if (world_rank() == 0) {
@@ -110,7 +110,7 @@ TEST_CASE("a sheared lubricated suspension through a box flip: parallel equals s
   std::vector<core::ParticleState> start;
   core::Box box(lengths, p.shear_rate, 0.0);
   {
-    comm::HaloExchange self(MPI_COMM_SELF);
+    comm::Communicator self(MPI_COMM_SELF);
     core::Simulation warmup(p, box, initial, self);
     while (warmup.box().strain() < 0.45) warmup.step();
     start = warmup.owned_state();
@@ -140,20 +140,20 @@ TEST_CASE("a dry frictional granular gas: parallel equals serial, particles and 
   CHECK(c.position < 1e-9);
   CHECK(c.velocity < 1e-9);
 
-  comm::HaloExchange world(MPI_COMM_WORLD);
+  comm::Communicator world(MPI_COMM_WORLD);
   std::vector<core::ParticleState> mine;
   for (const auto& q : start)
-    if (world.owns(q.position, box)) mine.push_back(q);
+    if (world.decomposition().owns(q.position, box)) mine.push_back(q);
   core::Simulation sim(p, box, mine, world);
   auto total_momentum = [&]() {
     Vec3 m = sim.owned_momentum();
     double buf[3] = {m.x, m.y, m.z};
-    world.sum_all(buf);
+    world.reductions().sum_all(buf);
     return Vec3{buf[0], buf[1], buf[2]};
   };
   const Vec3 p0 = total_momentum();
   for (int k = 0; k < 400; ++k) sim.step();
-  CHECK(world.sum_all(static_cast<std::int64_t>(sim.store().n_owned())) == 400);
+  CHECK(world.reductions().sum_all(static_cast<std::int64_t>(sim.store().n_owned())) == 400);
   double scale = 0.0;
   for (const auto& q : start) scale += core::sphere_mass(q.diameter) * core::norm(q.velocity);
   CHECK(core::norm(total_momentum() - p0) < 1e-13 * scale);
@@ -263,7 +263,7 @@ TEST_CASE("a sliding frictional contact carried across rank boundaries keeps its
 
   std::vector<Vec3> reference_force;
   {
-    comm::HaloExchange self(MPI_COMM_SELF);
+    comm::Communicator self(MPI_COMM_SELF);
     core::Simulation serial(p, box, start, self);
     for (int k = 0; k < kSteps; ++k) {
       serial.step();
@@ -272,10 +272,10 @@ TEST_CASE("a sliding frictional contact carried across rank boundaries keeps its
         if (s.id[i] == 0) reference_force.push_back(s.force[i]);
     }
   }
-  comm::HaloExchange world(MPI_COMM_WORLD);
+  comm::Communicator world(MPI_COMM_WORLD);
   std::vector<core::ParticleState> mine;
   for (const auto& q : start)
-    if (world.owns(q.position, box)) mine.push_back(q);
+    if (world.decomposition().owns(q.position, box)) mine.push_back(q);
   core::Simulation parallel(p, box, mine, world);
   int owner_changes = 0;
   int previous_owner[2] = {-1, -1};
@@ -289,7 +289,7 @@ TEST_CASE("a sliding frictional contact carried across rank boundaries keeps its
       if (s.id[i] == 0) reduced[0] = s.force[i].x, reduced[1] = s.force[i].y, reduced[2] = s.force[i].z;
       reduced[3 + s.id[i]] = world.rank() + 1.0;
     }
-    world.sum_all(reduced);
+    world.reductions().sum_all(reduced);
     const Vec3 f{reduced[0], reduced[1], reduced[2]};
     for (int q = 0; q < 2; ++q) {
       const int owner = static_cast<int>(reduced[3 + q]) - 1;
@@ -330,19 +330,20 @@ TEST_CASE("METIS balances measured work, not particle counts", "[mpi][metis]") {
   auto work_imbalance = [&](bool weigh_work) {
     comm::DecompositionOptions metis;
     metis.kind = comm::DecompositionOptions::Kind::Metis;
-    comm::HaloExchange world(MPI_COMM_WORLD, metis);
+    comm::Communicator world(MPI_COMM_WORLD, metis);
     core::ParticleStore store;
     for (std::size_t i = 0; i < start.size(); ++i)
       if (static_cast<int>(i % static_cast<std::size_t>(world.size())) == world.rank()) store.add_owned(start[i]);
     core::ContactHistoryMap none;
     const auto work = work_of(store);
-    world.migrate(store, box, none, weigh_work ? std::span<const std::int64_t>(work) : std::span<const std::int64_t>());
-    REQUIRE(world.sum_all(static_cast<std::int64_t>(store.n_owned())) == 2000);
+    world.migration().migrate(store, box, none,
+                              weigh_work ? std::span<const std::int64_t>(work) : std::span<const std::int64_t>());
+    REQUIRE(world.reductions().sum_all(static_cast<std::int64_t>(store.n_owned())) == 2000);
     const auto after = work_of(store);
     const auto mine = std::accumulate(after.begin(), after.end(), std::int64_t{0});
-    const auto total = world.sum_all(mine);
+    const auto total = world.reductions().sum_all(mine);
     double max_work[1] = {static_cast<double>(mine)};
-    world.max_all(max_work);
+    world.reductions().max_all(max_work);
     return max_work[0] / (static_cast<double>(total) / world.size());
   };
   int size = 1;

@@ -41,7 +41,7 @@ struct TwoBody {
     core::PairForceStats stats;
     core::PairTally tally;
     core::compute_pair_forces(core::kernel_variant(params, true), s, built.list, history, params, &tally, stats);
-    built.exchange.reverse(s);
+    built.exchange.halo().reverse(s);
   }
   std::size_t index_of(std::int64_t id) const { return built.store.id[0] == id ? 0 : 1; }
   Vec3 force(std::int64_t id) const { return built.store.force[index_of(id)]; }

@@ -17,7 +17,7 @@
 #include "analysis/SteadyDetection.hpp"
 #include "app/OutputDirectory.hpp"
 #include "app/SteadyStop.hpp"
-#include "comm/HaloExchange.hpp"
+#include "comm/Communicator.hpp"
 #include "core/Packing.hpp"
 #include "core/Simulation.hpp"
 #include "core/TimeStep.hpp"
@@ -365,7 +365,7 @@ struct LocalParticles {
   std::size_t n_total = 0;
 };
 
-LocalParticles local_particles(const RunOptions& options, const RunScene& run, comm::HaloExchange& exchange,
+LocalParticles local_particles(const RunOptions& options, const RunScene& run, comm::Communicator& communicator,
                                MPI_Comm comm) {
   const io::Scene& scene = run.scene;
   LocalParticles local;
@@ -373,10 +373,11 @@ LocalParticles local_particles(const RunOptions& options, const RunScene& run, c
   if (!options.restart.empty()) {
     // Another decomposition than the one that wrote it: the particles are dealt out afresh, as on another rank count.
     local.restored = io::read_checkpoint(
-        comm, options.restart, [&](const core::Vec3& x, const core::Box& b) { return exchange.owns(x, b); },
+        comm, options.restart,
+        [&](const core::Vec3& x, const core::Box& b) { return communicator.decomposition().owns(x, b); },
         run.resume.decomposition == scene.decomposition);
     const core::SimulationCheckpoint& c = local.restored->local;
-    if (local.restored->same_layout) exchange.restore_decomposition_state(local.restored->decomposition);
+    if (local.restored->same_layout) communicator.decomposition().restore(local.restored->decomposition);
     local.lengths = c.rebuild_box.lengths;
     for (std::size_t i = 0; i < c.particles.n_owned(); ++i)
       local.mine.push_back({c.particles.id[i], 2.0 * c.particles.radius[i], {}, {}, {}});
@@ -394,7 +395,7 @@ LocalParticles local_particles(const RunOptions& options, const RunScene& run, c
   }
   const core::Box initial_box(init.lengths, scene.gammadot_hat, local.box_strain);
   for (const auto& p : init.particles)
-    if (exchange.owns(p.position, initial_box)) local.mine.push_back(p);
+    if (communicator.decomposition().owns(p.position, initial_box)) local.mine.push_back(p);
   return local;
 }
 
@@ -409,22 +410,22 @@ struct RunPlan {
 
 /// The smallest diameter and the solid volume over all ranks.
 std::pair<double, double> smallest_diameter_and_volume(const std::vector<core::ParticleState>& mine,
-                                                       comm::HaloExchange& exchange) {
+                                                       comm::Communicator& communicator) {
   double extremes[2] = {1e300, 0.0};  // −d_min, solid volume; reduced below
   for (const auto& p : mine) {
     extremes[0] = std::min(extremes[0], p.diameter);
     extremes[1] += std::numbers::pi * p.diameter * p.diameter * p.diameter / 6.0;
   }
-  const double d_min = -exchange.max_all(-extremes[0]);
-  exchange.sum_all(std::span<double>(&extremes[1], 1));
+  const double d_min = -communicator.reductions().max_all(-extremes[0]);
+  communicator.reductions().sum_all(std::span<double>(&extremes[1], 1));
   return {d_min, extremes[1]};
 }
 
 RunPlan plan_run(const RunOptions& options, const RunScene& run, const LocalParticles& local,
-                 comm::HaloExchange& exchange, bool root) {
+                 comm::Communicator& communicator, bool root) {
   const io::Scene& scene = run.scene;
   const bool resuming = !options.restart.empty();
-  const auto [d_min, solid_volume] = smallest_diameter_and_volume(local.mine, exchange);
+  const auto [d_min, solid_volume] = smallest_diameter_and_volume(local.mine, communicator);
   RunPlan plan{scene.simulation_params(d_min), {}, {}, 0.0, 0};
   const core::SimulationParams& params = plan.params;
   if (resuming && params.dt != run.resume.dt)
@@ -457,11 +458,11 @@ RunPlan plan_run(const RunOptions& options, const RunScene& run, const LocalPart
 
 /// The constructor builds the halo (checking the box against the cut-off) and evaluates the initial forces; all
 /// ranks fail it together.
-core::Simulation make_simulation(const RunPlan& plan, const LocalParticles& local, comm::HaloExchange& exchange) {
+core::Simulation make_simulation(const RunPlan& plan, const LocalParticles& local, comm::Communicator& communicator) {
   const bool resuming = local.restored.has_value();
   try {
-    if (resuming) return core::Simulation(plan.params, local.restored->local, exchange);
-    return core::Simulation(plan.params, plan.box, local.mine, exchange);
+    if (resuming) return core::Simulation(plan.params, local.restored->local, communicator);
+    return core::Simulation(plan.params, plan.box, local.mine, communicator);
   } catch (const std::invalid_argument& e) {
     // The constructor's input checks (box against the cut-off, dt) see the same global values on every rank and
     // fail together: bad input. Anything else (an allocation, a length limit) may strike one rank alone while the
@@ -495,7 +496,7 @@ std::string run_identity(const RunScene& run, bool resuming, MPI_Comm comm, bool
 class RunWriter {
  public:
   RunWriter(comm::MpiContext& mpi, const OutputPaths& path, const io::Scene& scene, const std::string& run_id,
-            core::Simulation& sim, comm::HaloExchange& exchange, std::size_t n_total, bool resuming);
+            core::Simulation& sim, comm::Communicator& communicator, std::size_t n_total, bool resuming);
 
   io::RunFile& run_file() { return *run_file_; }
   const io::CheckpointMeta& checkpoint_meta() const { return checkpoint_meta_; }
@@ -523,7 +524,7 @@ class RunWriter {
   comm::MpiContext& mpi_;
   OutputPaths path_;
   core::Simulation& sim_;
-  comm::HaloExchange& exchange_;
+  comm::Communicator& communicator_;
   bool root_;
   std::int64_t trajectory_every_;
   std::optional<io::RunFile> run_file_;
@@ -532,11 +533,11 @@ class RunWriter {
 };
 
 RunWriter::RunWriter(comm::MpiContext& mpi, const OutputPaths& path, const io::Scene& scene, const std::string& run_id,
-                     core::Simulation& sim, comm::HaloExchange& exchange, std::size_t n_total, bool resuming)
+                     core::Simulation& sim, comm::Communicator& communicator, std::size_t n_total, bool resuming)
     : mpi_(mpi),
       path_(path),
       sim_(sim),
-      exchange_(exchange),
+      communicator_(communicator),
       root_(mpi.rank() == 0),
       trajectory_every_(scene.trajectory_interval(sim.params().dt)) {
   const double dt = sim.params().dt;
@@ -611,7 +612,7 @@ void RunWriter::write_checkpoint() {
   run_file_->write_observables(sim_.samples());
   run_file_->sync();
   io::write_checkpoint(mpi_.comm(), path_("checkpoint.h5"), sim_.checkpoint(), checkpoint_meta_,
-                       exchange_.decomposition_state());
+                       communicator_.decomposition().state());
   last_checkpoint_ = Clock::now();
   book_output(t0, checkpoint_seconds);
   ++checkpoints;
@@ -749,7 +750,7 @@ struct RunContext {
 
 /// The report's account of the run itself: its length, how it ended, its time step and its parallel work.
 io::RunReport run_account(core::Simulation& sim, const RunContext& run, const LoopEnd& end,
-                          comm::HaloExchange& exchange) {
+                          comm::Communicator& communicator) {
   const RunPlan& plan = run.plan;
   const std::size_t n_total = run.n_total;
   io::RunReport report;
@@ -769,16 +770,18 @@ io::RunReport run_account(core::Simulation& sim, const RunContext& run, const Lo
   report.wall_seconds = end.wall_seconds;
   report.rebuilds = sim.rebuild_count();
   report.neighbor_pairs_per_particle =
-      static_cast<double>(exchange.sum_all(static_cast<std::int64_t>(sim.pair_count()))) / static_cast<double>(n_total);
-  report.ranks = exchange.size();
+      static_cast<double>(communicator.reductions().sum_all(static_cast<std::int64_t>(sim.pair_count()))) /
+      static_cast<double>(n_total);
+  report.ranks = communicator.size();
   const double owned = static_cast<double>(sim.store().n_owned());
   const double work = sim.timers().neighbor + sim.timers().force;
-  double sums[5] = {owned, static_cast<double>(exchange.ghost_count()), static_cast<double>(exchange.forward_bytes()),
-                    static_cast<double>(exchange.forward_messages()), work};
-  exchange.sum_all(sums);
+  double sums[5] = {owned, static_cast<double>(communicator.halo().ghost_count()),
+                    static_cast<double>(communicator.halo().forward_bytes()),
+                    static_cast<double>(communicator.halo().forward_messages()), work};
+  communicator.reductions().sum_all(sums);
   double maxima[3] = {owned, -owned, work};
-  exchange.max_all(maxima);
-  const double p = exchange.size();
+  communicator.reductions().max_all(maxima);
+  const double p = communicator.size();
   report.parallel = {-maxima[1], maxima[0], sums[0] / p, sums[1] / p, sums[2], sums[3], maxima[2], sums[4] / p};
   report.kernel = kernel_name(plan.params);
   return report;
@@ -842,11 +845,11 @@ void print_run_end(const io::RunReport& report, const OutputPaths& path, std::in
 /// After the loop: the report, the run file's last records, final_state.csv, stress.csv and summary.json; an
 /// energy balance far off ends the run as unstable after them (exit 3).
 int finish_run(core::Simulation& sim, const RunContext& run, const LoopEnd& end, const SteadyStop& steady_stop,
-               RunWriter& writer, comm::HaloExchange& exchange, MPI_Comm comm) {
-  const bool root = exchange.rank() == 0;
+               RunWriter& writer, comm::Communicator& communicator, MPI_Comm comm) {
+  const bool root = communicator.rank() == 0;
   const OutputPaths& path = run.path;
   const auto output_start = Clock::now();
-  io::RunReport report = run_account(sim, run, end, exchange);
+  io::RunReport report = run_account(sim, run, end, communicator);
   assess_results(report, sim, run.scene, steady_stop, run.n_total);
   io::RunFile& run_file = writer.run_file();
   run_file.write_observables(sim.samples());
@@ -889,17 +892,17 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   io::check_before_run(scene, path.dir, resuming, mpi.comm());  // output directory, memory, initial state (exit 2)
   const OutputPlan output_plan = protect_outputs(options, scene, path.dir, mpi.comm(), root);
 
-  comm::HaloExchange exchange(mpi.comm(), decomposition_options(scene));
-  LocalParticles local = local_particles(options, run, exchange, mpi.comm());
-  const RunPlan plan = plan_run(options, run, local, exchange, root);
+  comm::Communicator communicator(mpi.comm(), decomposition_options(scene));
+  LocalParticles local = local_particles(options, run, communicator, mpi.comm());
+  const RunPlan plan = plan_run(options, run, local, communicator, root);
   const SteadyStop steady_stop(scene, plan.params.shear_rate * plan.params.dt);
   io::check_run_length(scene, plan.n_steps, plan.params.dt);  // discard_steps / discard_strain against the length
-  core::Simulation sim = make_simulation(plan, local, exchange);
+  core::Simulation sim = make_simulation(plan, local, communicator);
   local.restored.reset();
   const std::int64_t first_step = sim.step_count();
 
   prepare_outputs(output_plan, mpi.comm(), root);
-  RunWriter writer(mpi, path, scene, run_identity(run, resuming, mpi.comm(), root), sim, exchange, local.n_total,
+  RunWriter writer(mpi, path, scene, run_identity(run, resuming, mpi.comm(), root), sim, communicator, local.n_total,
                    resuming);
   if (writer.trajectory_every() > 0 && !resuming) writer.write_frame();
   if (root) print_run_start(options, scene, plan, local.n_total, mpi.size(), path.dir, first_step);
@@ -909,7 +912,7 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   // run.strain) and a stopped one continued.
   writer.write_checkpoint();
   const RunContext context{scene, plan, path, local.n_total, first_step, resuming};
-  return finish_run(sim, context, end, steady_stop, writer, exchange, mpi.comm());
+  return finish_run(sim, context, end, steady_stop, writer, communicator, mpi.comm());
 }
 
 }  // namespace

@@ -6,13 +6,33 @@
 #include <mpi.h>
 
 #include <cstddef>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <span>
 #include <stdexcept>
+#include <type_traits>
 #include <vector>
 
 namespace rheodem::comm {
+
+/// Appends the bytes of `value` to `bytes` (a record of a message).
+template <class T>
+void append_bytes(std::vector<std::byte>& bytes, const T& value) {
+  static_assert(std::is_trivially_copyable_v<T>);
+  const std::size_t at = bytes.size();
+  bytes.resize(at + sizeof(T));
+  std::memcpy(bytes.data() + at, &value, sizeof(T));
+}
+
+/// The value whose bytes start at `p`; advances p past them.
+template <class T>
+T read_bytes(const std::byte*& p) {
+  T value;
+  std::memcpy(static_cast<void*>(&value), p, sizeof(T));
+  p += sizeof(T);
+  return value;
+}
 
 /// Received bytes, source after source: rank r's block is bytes[begin[r] .. begin[r + 1]).
 struct Blocks {

@@ -52,34 +52,44 @@ class ScopedTimer {
 }  // namespace
 
 Simulation::Simulation(const SimulationParams& params, const Box& box, const std::vector<ParticleState>& particles,
-                       Exchange& exchange)
-    : params_(params), box_(box), exchange_(exchange) {
+                       const Communication& comm)
+    : params_(params),
+      box_(box),
+      halo_(comm.halo),
+      migration_(comm.migration),
+      reductions_(comm.reductions),
+      pair_routing_(comm.pair_results) {
   if (!(params_.dt > 0.0)) throw std::invalid_argument("time step must be positive");
   double r_max = 0.0;
   for (const auto& p : particles) {
     store_.add_owned(p);
     r_max = std::max(r_max, 0.5 * p.diameter);
   }
-  r_max_ = exchange_.max_all(r_max);
+  r_max_ = reductions_.max_all(r_max);
   h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
   check_box_size();
   rebuild();
   check_lubrication_damping(true);
   // The initial evaluation must not advance the tangential history: the first step's forces do that.
   compute_forces(false, HistoryUpdate::Hold);
-  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction), true);
+  check_overlap(reductions_.max_all(force_stats_.max_overlap_fraction), true);
   snapshot_good_state();
 }
 
-Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoint& state, Exchange& exchange)
-    : params_(params), box_(Box::from_state(state.rebuild_box)), exchange_(exchange) {
+Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoint& state, const Communication& comm)
+    : params_(params),
+      box_(Box::from_state(state.rebuild_box)),
+      halo_(comm.halo),
+      migration_(comm.migration),
+      reductions_(comm.reductions),
+      pair_routing_(comm.pair_results) {
   if (!(params_.dt > 0.0)) throw std::invalid_argument("time step must be positive");
   const std::size_t n = state.particles.n_owned();
   store_ = state.particles;
   std::copy(state.x_rebuild.begin(), state.x_rebuild.end(), store_.x.begin());
   double r_max = 0.0;
   for (std::size_t i = 0; i < n; ++i) r_max = std::max(r_max, store_.radius[i]);
-  r_max_ = exchange_.max_all(r_max);
+  r_max_ = reductions_.max_all(r_max);
   h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
   check_box_size();
   history_cold_.insert(state.history.begin(), state.history.end());
@@ -103,7 +113,7 @@ Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoin
   force_stats_.max_overlap_fraction = worst_here ? state.max_overlap : 0.0;
   samples_ = state.samples;
   // The check the next step would make, made now: the restored state is only "good" once it passed.
-  check_overlap(exchange_.max_all(force_stats_.max_overlap_fraction));
+  check_overlap(reductions_.max_all(force_stats_.max_overlap_fraction));
   snapshot_good_state();
 }
 
@@ -171,7 +181,7 @@ void Simulation::rebuild() {
   for (std::size_t i = 0; i < store_.n_owned(); ++i)
     particle_work_[i] = 2 + 4 * static_cast<std::int64_t>(i < list_.rows() ? list_.end(i) - list_.begin(i) : 0);
   store_.clear_ghosts();
-  exchange_.migrate(store_, box_, history_cold_, particle_work_);
+  migration_.migrate(store_, box_, history_cold_, particle_work_);
   if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0) {
     store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
   }
@@ -226,7 +236,7 @@ void Simulation::check_lubrication_damping(bool defer) {
       worst_pair = std::max(worst_pair, c * (store_.inv_mass[i] + store_.inv_mass[j]));
     }
   }
-  exchange_.reverse(store_);
+  halo_.reverse(store_);
   double bounds[2] = {worst_pair, 0.0};  // lower, upper (× dt below)
   std::size_t worst_i = 0;
   double worst_single = 0.0;
@@ -241,7 +251,7 @@ void Simulation::check_lubrication_damping(bool defer) {
   }
   bounds[0] = std::max(bounds[0], worst_single);
   const double local_lower = bounds[0] * params_.dt;
-  exchange_.max_all(bounds);
+  reductions_.max_all(bounds);
   const double lower = bounds[0] * params_.dt, upper = bounds[1] * params_.dt;
   max_lubrication_damping_dt_ = std::max(max_lubrication_damping_dt_, upper);
   max_lubrication_damping_lower_dt_ = std::max(max_lubrication_damping_lower_dt_, lower);
@@ -261,7 +271,7 @@ void Simulation::check_lubrication_damping(bool defer) {
 }
 
 void Simulation::build_plans() {
-  exchange_.build_halo(store_, box_, list_cutoff());
+  halo_.build(store_, box_, list_cutoff());
   list_.build(store_, box_, h_outer_, params_.skin);
 
   history_.assign(list_.size(), Vec3{});
@@ -302,7 +312,7 @@ void Simulation::build_gather_plan() {
     for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
       const std::uint32_t j = list_.neighbor(k);
       std::int64_t owner = j;
-      if (j >= n) owner = exchange_.ghost_source(j - n);
+      if (j >= n) owner = halo_.ghost_source(j - n);
       if (owner < 0) {
         target[k] = kRemote;
         outgoing.push_back({static_cast<std::uint32_t>(j - n), store_.id[i]});
@@ -312,7 +322,7 @@ void Simulation::build_gather_plan() {
       }
     }
   }
-  const auto incoming = exchange_.plan_pair_results(outgoing);
+  const auto incoming = pair_routing_.plan(outgoing);
   pair_results_.force.resize(list_.size() + incoming.size());
   pair_results_.arm.resize(list_.size() + incoming.size());
 
@@ -398,26 +408,26 @@ void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool o
       const std::size_t split_row =
           overlap_reverse ? static_cast<std::size_t>(kForwardShare * static_cast<double>(store_.n_owned()))
                           : store_.n_owned();
-      auto progress = [](void* exchange) { static_cast<Exchange*>(exchange)->progress(); };
+      auto progress = [](void* halo) { static_cast<HaloPlan*>(halo)->progress(); };
       PairForceStats part[3];
       compute_pair_forces(variant, store_, list_, history_, params_, tally_out, part[0], &pair_results_,
-                          {PairRange::Interior, 0, split_row, progress, &exchange_}, history_update);
+                          {PairRange::Interior, 0, split_row, progress, &halo_}, history_update);
       {
         ScopedTimer comm_timer(waited);
-        exchange_.end_forward(store_, box_);
+        halo_.end_forward(store_, box_);
       }
       compute_pair_forces(variant, store_, list_, history_, params_, tally_out, part[1], &pair_results_,
                           {PairRange::Boundary}, history_update);
       if (overlap_reverse) {
         {
           ScopedTimer comm_timer(waited);
-          exchange_.begin_reverse(store_);
+          halo_.begin_reverse(store_);
         }
         compute_pair_forces(variant, store_, list_, history_, params_, tally_out, part[2], &pair_results_,
-                            {PairRange::Interior, split_row, store_.n_owned(), progress, &exchange_}, history_update);
+                            {PairRange::Interior, split_row, store_.n_owned(), progress, &halo_}, history_update);
         {
           ScopedTimer comm_timer(waited);
-          exchange_.end_reverse(store_);
+          halo_.end_reverse(store_);
         }
       }
       force_stats_ = part[0];
@@ -430,7 +440,7 @@ void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool o
                           history_update);
     }
     if (params_.deterministic) {
-      if (exchange_.size() > 1) {
+      if (reductions_.size() > 1) {
         ScopedTimer comm_timer(timers_.comm);
         remote_force_.resize(remote_entries_.size());
         remote_arm_.resize(remote_entries_.size());
@@ -438,8 +448,8 @@ void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool o
           remote_force_[e] = pair_results_.force[remote_entries_[e]];
           remote_arm_[e] = pair_results_.arm[remote_entries_[e]];
         }
-        exchange_.exchange_pair_results(remote_force_, remote_arm_, pair_results_.force.data() + list_.size(),
-                                        pair_results_.arm.data() + list_.size());
+        pair_routing_.exchange(remote_force_, remote_arm_, pair_results_.force.data() + list_.size(),
+                               pair_results_.arm.data() + list_.size());
       }
       gather_pair_results();  // shares of remote particles went to their owners instead of a reverse exchange
     }
@@ -448,7 +458,7 @@ void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool o
   timers_.comm += waited;
   if (params_.deterministic || reversed) return;
   ScopedTimer timer(timers_.comm);
-  exchange_.reverse(store_);
+  halo_.reverse(store_);
 }
 
 void Simulation::check_overlap(double global_max_overlap, bool initial) const {
@@ -468,7 +478,7 @@ void Simulation::check_overlap(double global_max_overlap, bool initial) const {
     msg << "; the time step (dt = " << params_.dt << ") is likely too large for the contact stiffness or the shear "
         << "rate too close to the soft limit";
   }
-  throw InstabilityError(msg.str(), here || (exchange_.rank() == 0 && !std::isfinite(global_max_overlap)));
+  throw InstabilityError(msg.str(), here || (reductions_.rank() == 0 && !std::isfinite(global_max_overlap)));
 }
 
 void Simulation::step() {
@@ -547,7 +557,7 @@ double Simulation::agree_on_step(const Drift& drift) {
                        posted_.checkpoint ? 1.0 : 0.0};
   {
     ScopedTimer timer(timers_.comm);
-    exchange_.max_all(reduced);
+    reductions_.max_all(reduced);
   }
   agreed_ = {reduced[3] > 0.0, reduced[4] > 0.0};
   posted_ = {};
@@ -581,17 +591,17 @@ void Simulation::check_displacement(const Drift& drift, double global_max_displa
 
 void Simulation::forward_and_compute_forces(bool sampling) {
   const FieldSet fields = forward_fields(params_, sampling && record_pairs_);
-  if (exchange_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
+  if (reductions_.size() == 1) {  // every ghost is a periodic self-image: nothing to wait for
     {
       ScopedTimer timer(timers_.comm);
-      exchange_.forward(store_, box_, fields);
+      halo_.forward(store_, box_, fields);
     }
     compute_forces(sampling, HistoryUpdate::Advance);
     return;
   }
   {
     ScopedTimer timer(timers_.comm);
-    exchange_.begin_forward(store_, box_, fields);
+    halo_.begin_forward(store_, box_, fields);
   }
   compute_forces(sampling, HistoryUpdate::Advance, true);
 }
@@ -618,7 +628,7 @@ void Simulation::sample() {
                                   kinetic_energy[0],       kinetic_energy[1],           pair.elastic_normal,
                                   pair.elastic_tangential};
   std::copy(std::begin(energy_terms), std::end(energy_terms), buffer + 29);
-  exchange_.sum_all(buffer);
+  reductions_.sum_all(buffer);
 
   StressSample s;
   s.step = step_;

@@ -24,7 +24,7 @@
 #include <vector>
 
 #include "core/Box.hpp"
-#include "core/Exchange.hpp"
+#include "core/Communication.hpp"
 #include "core/NeighborList.hpp"
 #include "core/PairForces.hpp"
 #include "core/Params.hpp"
@@ -129,11 +129,11 @@ class Simulation {
  public:
   /// \pre params.dt > 0; particles hold this rank's share of the initial state.
   Simulation(const SimulationParams& params, const Box& box, const std::vector<ParticleState>& particles,
-             Exchange& exchange);
+             const Communication& comm);
 
   /// Continues a run from a checkpoint. `state` holds the particles this rank owns at the last rebuild (in any
   /// order: the same order as when it was written gives the same bits) with the history entries they carry.
-  Simulation(const SimulationParams& params, const SimulationCheckpoint& state, Exchange& exchange);
+  Simulation(const SimulationParams& params, const SimulationCheckpoint& state, const Communication& comm);
 
   void step();
 
@@ -203,7 +203,7 @@ class Simulation {
   void check_lubrication_damping(bool defer);
   /// With `overlap_halo`, the forward exchange is started by the caller (begin_forward) and finished here after
   /// the first share of the pairs without ghost partners; the reverse exchange then travels while the rest of
-  /// them are computed (not in the deterministic kernel, whose remote shares go by exchange_pair_results).
+  /// them are computed (not in the deterministic kernel, whose remote shares go by PairResultRouting::exchange).
   /// `history_update`: whether the evaluation advances the tangential contact history (every step) or not (the
   /// initial state's, before the first step).
   void compute_forces(bool tally, HistoryUpdate history_update, bool overlap_halo = false);
@@ -219,7 +219,10 @@ class Simulation {
 
   SimulationParams params_;
   Box box_;
-  Exchange& exchange_;
+  HaloPlan& halo_;
+  MigrationPlan& migration_;
+  Reductions& reductions_;
+  PairResultRouting& pair_routing_;
   ParticleStore store_;
   NeighborList list_;
   std::vector<Vec3> history_;                // hot form, aligned with list_

@@ -16,7 +16,7 @@
 #include <functional>
 #include <string>
 
-#include "comm/HaloExchange.hpp"
+#include "comm/DomainDecomposition.hpp"
 #include "core/Simulation.hpp"
 #include "io/Scene.hpp"
 
