@@ -34,7 +34,8 @@ What it fits, each with an uncertainty:
  4. phi_c by the paper's routes: (a) the plateau: the lowest phi from which on sigma_xy at the smallest
     --plateau-rates (3) rates of each series scales with gammadot_hat with a slope below --plateau-slope (0.5),
     phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence: the three sets of 3. fitted
-    together with a common free phi_c; (c) xi, when present: the largest jump of log xi between neighbouring phi;
+    together with a common free phi_c; (c) xi, when present: the largest jump of log xi between neighbouring phi within one
+    hard (gammadot_hat <= --hard-rate) series of one eta_hat and St, the series with the largest jump chosen;
  5. the shear-rate exponent of sigma_xy in each regime: one common log-log slope over that regime's points, one
     intercept per (phi, eta_hat) series, beside the exponents the paper names (1, 2, 0, 1/2, 1).
 
@@ -520,19 +521,35 @@ def phi_c_from_plateau(table, sigma, rows, rel, n_rates, threshold):
     return entry
 
 
-def phi_c_from_xi(table):
-    """Route (c): the largest jump of the mean log xi between neighbouring volume fractions."""
+def phi_c_from_xi(table, hard_rate):
+    """Route (c): the largest jump of the mean log xi between neighbouring volume fractions of one series (one
+    eta_hat and St: a soft and a hard set at the same St must not be interleaved), over the hard series
+    (gammadot_hat <= hard_rate: softness smears the jump, as the divergence sets) with xi at >= 2 phi; the error is
+    that of a jump anywhere in the bracket, (b - a)/sqrt(12)."""
     xi = rm.column(table, "xi")
-    rows = np.isfinite(xi) & (xi > 0)
-    phis = np.unique(table["phi"][rows])
-    if phis.size < 3:
-        return {"status": f"not fitted: xi at {phis.size} phi (need >= 3)"}
-    means = np.array([np.mean(np.log(xi[rows & (table["phi"] == p)])) for p in phis])
-    k = int(np.argmax(np.diff(means)))
-    a, b = float(phis[k]), float(phis[k + 1])
+    rows = np.isfinite(xi) & (xi > 0) & (table["gammadot_hat"] <= hard_rate)
+    st = np.round(table["gammadot_hat"] / table["eta_hat"], 9)
+    eta = np.round(table["eta_hat"], 12)
+    best, series = None, []
+    for key in sorted({(float(e), float(s_)) for e, s_ in zip(eta[rows], st[rows])}):
+        in_series = rows & (eta == key[0]) & (st == key[1])
+        phis = np.unique(table["phi"][in_series])
+        if phis.size < 2:
+            continue
+        means = np.array([np.mean(np.log(xi[in_series & (table["phi"] == p)])) for p in phis])
+        k = int(np.argmax(np.diff(means)))
+        jump = {"eta_hat": key[0], "St": key[1], "bracket": [float(phis[k]), float(phis[k + 1])],
+                "jump_ratio": float(math.exp(means[k + 1] - means[k])),
+                "xi_by_phi": [{"phi": float(p), "xi": float(math.exp(m))} for p, m in zip(phis, means)]}
+        series.append(jump)
+        if best is None or jump["jump_ratio"] > best["jump_ratio"]:
+            best = jump
+    if best is None:
+        return {"status": f"not fitted: no hard series (eta_hat, St; gammadot_hat <= {hard_rate:g}) has xi at >= 2 phi"}
+    a, b = best["bracket"]
     return {"status": "fitted", "value": 0.5 * (a + b), "stderr": (b - a) / math.sqrt(12.0), "bracket": [a, b],
-            "jump_ratio": float(math.exp(means[k + 1] - means[k])),
-            "xi_by_phi": [{"phi": float(p), "xi": float(math.exp(m))} for p, m in zip(phis, means)]}
+            "jump_ratio": best["jump_ratio"], "series": {"eta_hat": best["eta_hat"], "St": best["St"]},
+            "xi_by_series": series}
 
 
 # ------------------------------------------------------------------------------------------------- output
@@ -672,7 +689,7 @@ def run(args):
                             if "phi_c" in pf["free"] else {"status": "not fitted (no free hard or QS term)"}),
               "plateau": phi_c_from_plateau(used, sigma, srows, srel, args.plateau_rates, args.plateau_slope),
               "pressure_divergence": phi_c_from_divergence(sets, params["phi_c"], args.min_points),
-              "xi": phi_c_from_xi(used) if rm.has_values(used, "xi") else {"status": "not fitted: no xi column"}}
+              "xi": phi_c_from_xi(used, args.hard_rate) if rm.has_values(used, "xi") else {"status": "not fitted: no xi column"}}
     route_b = routes["pressure_divergence"]
     phi_c, phi_c_err = ((route_b["value"], route_b["stderr"]) if route_b["status"] == "fitted"
                         else (params["phi_c"], pf["stderr"].get("phi_c")))
@@ -713,7 +730,7 @@ def main(argv=None):
     parser.add_argument("--min-points", type=int, default=4, help="points a term's regime needs (default 4)")
     parser.add_argument("--purity", type=float, default=0.9, help="share of P for the divergence sets (0.9)")
     parser.add_argument("--hard-rate", type=float, default=1e-3,
-                        help="largest gammadot_hat of the divergence sets (1e-3)")
+                        help="largest gammadot_hat of the divergence sets and the xi route (1e-3)")
     parser.add_argument("--divergence-phi-c", type=float, default=None, metavar="X",
                         help="phi_c of the fixed-St divergence slopes (default: the pressure-divergence route's)")
     parser.add_argument("--plateau-rates", type=int, default=3, help="smallest rates per series (3)")

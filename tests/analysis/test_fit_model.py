@@ -14,7 +14,8 @@
   2. phi_c in another gap (0.575, between 0.57 and 0.58 while Table 1 starts in (0.58, 0.59)): found within 3 sigma;
   3. unsteady rows (steady_realisations = 0, pressures x 10) are left out and counted: same fit as without them;
   4. the fixed-St divergence slopes (Fig. 7) on pure power laws recovered within 3 sigma; the soft decoys and the
-     rows above phi_c left out (and, with the hard-rate cut lifted, the decoys spoil the slope);
+     rows above phi_c left out (and, with the hard-rate cut lifted, the decoys spoil the slope); phi_c from xi
+     taken from the hard series' jump, not the soft decoys' larger one;
   5. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
      and still exits 0 with a readable model_fit.json;
   6. malformed tables (missing column, text in a number column, extra field, empty file, repeated column, only
@@ -284,22 +285,28 @@ def case_fixed_st():
         for phi in (0.48, 0.50, 0.52, 0.54, 0.56, 0.57, 0.58, 0.60, 0.62):
             scale = eta * rate if name == "viscous" else rate ** 2
             p = a * scale * abs(phi_c - phi) ** beta * (1 + NOISE * rng.standard_normal())
-            rows.append((phi, rate, eta, p))
-            if name == "inertial" and phi < phi_c:  # the soft decoy at the same St
-                rows.append((phi, 0.0215, 2.15e-3, 10 * a * 0.0215 ** 2 * (phi_c - phi) ** beta))
+            xi = (1.2 if phi < phi_c else 8.0) if name == "inertial" else ""  # the jump of xi at phi_c
+            rows.append((phi, rate, eta, p, xi))
+            if name == "inertial" and phi < phi_c:  # the soft decoy at the same St, with a larger jump of xi
+                rows.append((phi, 0.0215, 2.15e-3, 10 * a * 0.0215 ** 2 * (phi_c - phi) ** beta,
+                             1.0 if phi < 0.55 else 10.0))
     path = os.path.join(WORK, "fixed_st_flow_curve.csv")
     with open(path, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=header)
         w.writeheader()
-        for k, (phi, rate, eta, p) in enumerate(rows):
+        for k, (phi, rate, eta, p, xi) in enumerate(rows):
             w.writerow({**{c: "" for c in header}, "run": f"r{k}", "phi": phi, "gammadot_hat": rate, "eta_hat": eta,
                         "St": rate / eta, "N": 2000, "realisations": 3, "steady_realisations": 3, "pressure": p,
-                        "pressure_err": NOISE * p})
+                        "pressure_err": NOISE * p, "xi": xi, "xi_err": 0.05 * xi if xi else ""})
     for extra, must_recover in ((["--hard-rate", "1e-3"], True), (["--hard-rate", "0.1"], False)):
         out = os.path.join(WORK, "fixed_st_fit" + extra[1])
         if not check_ok(fit(path, out, "--divergence-phi-c", str(phi_c), *extra, bootstrap=0), "fixed St"):
             return
-        doc = load_fit(out)["divergence_fixed_st"]
+        full = load_fit(out)
+        doc = full["divergence_fixed_st"]
+        route_xi = full["phi_c_routes"]["xi"]
+        if must_recover and route_xi.get("bracket") != [0.58, 0.6]:
+            fail(f"fixed St: phi_c from xi should come from the hard series' jump (0.58, 0.60): {route_xi}")
         for name, (_, beta, _, _) in laws.items():
             e = doc[name]
             ok = e["status"] == "fitted" and within(e["exponent"], beta, e["stderr"]) and e["points"] == 7
