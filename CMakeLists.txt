@@ -37,6 +37,7 @@ endif()
 # Layers point one way: core <- comm <- io, analysis <- app. core never sees MPI.
 add_library(rheodem_core STATIC
   src/core/Box.cpp
+  src/core/ImplicitLubrication.cpp
   src/core/Packing.cpp
   src/core/NeighborList.cpp
   src/core/PairForces.cpp

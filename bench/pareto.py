@@ -3,6 +3,7 @@
 
   /usr/bin/python3 bench/pareto.py [--rheodem BIN] [--out DIR] [--regimes viscous,inertial,quasistatic,
       intermediate,soft-viscous] [--seeds 6] [--count 1000] [--workers 2] [--variants dt,skin,cadence,cutoff]
+      [--prep 1.0] [--run 2.0] [--discard 0.5] [--reference-factor 0.25]
 
 For each regime's state point (REGIMES below, N = --count) and each seed, one preparation run shears a fresh packing
 to a strain of PREP (the start-up transient), and every variant then continues from that same state for a strain
@@ -13,6 +14,13 @@ of RUN (the first DISCARD of it discarded):
   skin S           run.skin in {0.05, 0.3} (default 0.1)
   cadence K        run.sample_every in {10, 200} (default 50)
   cutoff 0.1       fluid.h_outer = 0.1 d_ij instead of 0.05 (the paper says the cut-off changes nothing)
+  auto             dt x 1 alone (the explicit automatic step); implicit1: the implicit variant at the default tol
+  implicit [tol T] fluid.integration = "implicit" (docs/model.md M16) at its own automatic step (contacts and
+                   shear alone), fluid.implicit_tolerance T (default 1e-4); the regimes viscous-1e-2 and viscous-1e-1
+                   are the viscous point at eta_hat = 1e-2 and 0.1
+
+The reference is dt = --reference-factor x dt_auto (0.25 unless given); PREP, RUN and DISCARD are --prep, --run and
+--discard.
 
 Variants from one preparation share their start, so each seed gives a paired difference against its reference;
 the error of a variant is the mean over seeds of (q_variant - q_reference) / <q_reference>, with the standard error
@@ -41,12 +49,15 @@ REGIMES = {
     "quasistatic": {"packing.phi": 0.62, "fluid.eta_hat": 2e-5, "shear.gammadot_hat": 1e-3},
     "intermediate": {"packing.phi": 0.50, "fluid.eta_hat": 5e-5, "shear.gammadot_hat": 0.2},
     "soft-viscous": {"packing.phi": 0.50, "fluid.eta_hat": 2.15e-3, "shear.gammadot_hat": 0.2},
+    "viscous-1e-2": {"packing.phi": 0.50, "fluid.eta_hat": 1e-2, "shear.gammadot_hat": 1e-3},
+    "viscous-1e-1": {"packing.phi": 0.50, "fluid.eta_hat": 1e-1, "shear.gammadot_hat": 1e-3},
 }
+REFERENCE_FACTOR = 0.25
 DT_FACTORS = (0.5, 1.0, 2.0, 4.0)
 
 
 def variants(kinds):
-    out = [("reference", {"dt_factor": 0.25})]
+    out = [("reference", {"dt_factor": REFERENCE_FACTOR})]
     if "dt" in kinds:
         out += [(f"dt x {f:g}", {"dt_factor": f}) for f in DT_FACTORS]
     if "skin" in kinds:
@@ -55,6 +66,14 @@ def variants(kinds):
         out += [(f"cadence {k}", {"run.sample_every": k}) for k in (10, 200)]
     if "cutoff" in kinds:
         out += [("cutoff 0.1", {"fluid.h_outer": 0.1})]
+    if "implicit" in kinds:
+        out += [("implicit", {"fluid.integration": '"implicit"'})]
+        out += [(f"implicit tol {t:g}", {"fluid.integration": '"implicit"', "fluid.implicit_tolerance": t})
+                for t in (1e-3, 1e-6)]
+    if "auto" in kinds and "dt" not in kinds:
+        out += [("dt x 1", {"dt_factor": 1.0})]
+    if "implicit1" in kinds:
+        out += [("implicit", {"fluid.integration": '"implicit"'})]
     return out
 
 
@@ -99,7 +118,9 @@ def run_variant(exe, work, regime, seed, name, change, start, dt_auto, count):
     if code == 0 and summary and "sigma_xy" in summary:
         row.update(sigma_xy=summary["sigma_xy"]["mean"], pressure=summary["pressure"]["mean"],
                    wall_per_strain=summary["wall_seconds"] / RUN, dt=summary["dt"],
-                   residual=summary.get("energy_balance", {}).get("residual", math.nan))
+                   residual=summary.get("energy_balance", {}).get("residual", math.nan),
+                   sweeps=summary["time_step"].get("implicit_sweeps_mean", 0.0),
+                   sweeps_max=summary["time_step"].get("implicit_sweeps_max", 0))
     else:
         row["message"] = err.strip().splitlines()[-1][:200] if err.strip() else f"exit {code}"
     return row
@@ -119,6 +140,8 @@ def aggregate(rows, regime, names):
             entry["wall_per_strain"] = statistics.fmean(v["wall_per_strain"] for v, _ in done)
             entry["dt"] = done[0][0]["dt"]
             entry["residual"] = max((abs(v["residual"]) for v, _ in done), default=math.nan)
+            entry["sweeps"] = statistics.fmean(v["sweeps"] for v, _ in done)
+            entry["sweeps_max"] = max(v["sweeps_max"] for v, _ in done)
             for q in ("sigma_xy", "pressure"):
                 d = [(v[q] - r[q]) / ref_mean[q] for v, r in done]
                 entry[f"error_{q}"] = statistics.fmean(d)
@@ -144,19 +167,20 @@ def within_one_percent(entry):
 
 def report(tables, seeds, count):
     lines = [f"N = {count}, {seeds} seed(s) per regime; from a state sheared to a strain of {PREP:g}, a strain of "
-             f"{RUN:g} per variant with {DISCARD:g} discarded; errors relative to dt_auto/4, paired by seed.", ""]
+             f"{RUN:g} per variant with {DISCARD:g} discarded; errors relative to {REFERENCE_FACTOR:g} dt_auto, paired "
+             "by seed.", ""]
     for regime, entries in tables.items():
         on_front = {e["variant"] for e in front(entries)}
         lines += [f"### {regime}", "", "| variant | dt | wall s / strain | error σ_xy | error P | max |residual| | "
-                  "seeds (failed) | front |", "|---|---|---|---|---|---|---|---|"]
+                  "sweeps mean (max) | seeds (failed) | front |", "|---|---|---|---|---|---|---|---|---|"]
         for e in entries:
             if "error_sigma_xy" not in e:
-                lines.append(f"| {e['variant']} | | | | | | {e['seeds']} ({e['failed']}) | |")
+                lines.append(f"| {e['variant']} | | | | | | | {e['seeds']} ({e['failed']}) | |")
                 continue
             lines.append(f"| {e['variant']} | {e['dt']:.4g} | {e['wall_per_strain']:.3g} | "
                          f"{100 * e['error_sigma_xy']:+.2f}% ± {100 * e['error_sigma_xy_stderr']:.2f} | "
                          f"{100 * e['error_pressure']:+.2f}% ± {100 * e['error_pressure_stderr']:.2f} | "
-                         f"{e['residual']:.2g} | {e['seeds']} ({e['failed']}) | "
+                         f"{e['residual']:.2g} | {e['sweeps']:.3g} ({e['sweeps_max']}) | {e['seeds']} ({e['failed']}) | "
                          f"{'yes' if e['variant'] in on_front else ''} |")
         ok = [f for f in DT_FACTORS if any(e["variant"] == f"dt x {f:g}" and within_one_percent(e) for e in entries)]
         margin = max(ok) if ok else None
@@ -203,7 +227,14 @@ def main():
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--count", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--prep", type=float, default=PREP)
+    ap.add_argument("--run", type=float, default=RUN)
+    ap.add_argument("--discard", type=float, default=DISCARD)
+    ap.add_argument("--reference-factor", type=float, default=REFERENCE_FACTOR)
+    ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args()
+    global PREP, RUN, DISCARD, REFERENCE_FACTOR
+    PREP, RUN, DISCARD, REFERENCE_FACTOR = args.prep, args.run, args.discard, args.reference_factor
     regimes = args.regimes.split(",")
     if any(r not in REGIMES for r in regimes):
         sys.exit(f"pareto.py: unknown regime in {regimes}; known: {list(REGIMES)}")
@@ -228,7 +259,8 @@ def main():
     with open(os.path.join(args.out, "pareto.md.tmp"), "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(os.path.join(args.out, "pareto.md.tmp"), os.path.join(args.out, "pareto.md"))
-    figure(tables, os.path.join(args.out, "pareto.png"))
+    if not args.no_figure:
+        figure(tables, os.path.join(args.out, "pareto.png"))
     print("\n".join(lines))
 
 

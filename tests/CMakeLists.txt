@@ -8,6 +8,7 @@ add_executable(rheodem_unit_tests
   test_packing.cpp
   test_pair_laws.cpp
   test_energy.cpp
+  test_implicit.cpp
   test_neighbor_list.cpp
   test_engine.cpp
   test_scene.cpp

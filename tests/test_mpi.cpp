@@ -180,6 +180,29 @@ TEST_CASE("deterministic summation: the same bits on any number of ranks over 20
   }
 }
 
+TEST_CASE("implicit lubrication, deterministic: the same bits on any number of ranks through a flip", "[mpi]") {
+  // The solve's iterates go through the deterministic gather and its stopping test through maxima, so the
+  // iteration count and every bit follow the one-rank run (core/ImplicitLubrication.hpp, docs/model.md §M16).
+  // η̂_f = 0.05 at dt = 0.02: 20 times the explicit lubrication limit.
+  core::SimulationParams p;
+  p.fluid.eta = 0.05;
+  p.fluid.implicit = true;
+  p.shear_rate = 0.04;  // 800 steps of 0.02: strain 0.64, through the flip at 0.5
+  p.dt = 0.02;
+  p.skin = 0.05;
+  p.deterministic = true;
+  Vec3 lengths;
+  const auto start = make_state(500, 0.56, 33, core::Box({1, 1, 1}, p.shear_rate), 0.002, &lengths);
+  const core::Box box(lengths, p.shear_rate, 0.0);
+  std::int64_t flips = 0;
+  const Comparison c = compare_runs(p, box, start, 800, &flips);
+  INFO("implicit: max |dx| " << c.position << ", |dv'| " << c.velocity << ", |dw| " << c.omega);
+  CHECK(flips == 1);
+  CHECK(c.position == 0.0);
+  CHECK(c.velocity == 0.0);
+  CHECK(c.omega == 0.0);
+}
+
 TEST_CASE("scenes whose forward exchange carries fewer fields, ids beyond 2^53: the same bits on any number of ranks",
           "[mpi]") {
   // Frictionless: a dry scene's ghosts get x alone, a normal-lubrication one x and v, a tangential one without the

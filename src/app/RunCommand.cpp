@@ -658,6 +658,14 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
   assess_energy_balance(report, sim.samples());
   report.lubrication_damping_dt = sim.max_lubrication_damping_dt();
   report.lubrication_damping_lower_dt = sim.max_lubrication_damping_lower_dt();
+  if (sim.implicit_lubrication()) {
+    const core::ImplicitLubricationStats& st = sim.implicit_lubrication_stats();
+    report.integration = "implicit";
+    report.implicit_sweeps_mean = st.mean_sweeps();
+    report.implicit_sweeps_max = st.max_sweeps;
+    report.implicit_condition_max = st.max_condition;
+    report.implicit_unconverged = st.unconverged;
+  }
 
   run_file.write_observables(sim.samples());
   run_file.write_energy_residual(report.energy.residual);

@@ -76,7 +76,9 @@ struct KernelVariant {
 };
 
 inline KernelVariant kernel_variant(const SimulationParams& p, bool tally) {
-  return {p.fluid.enabled(), p.fluid.tangential_enabled(), p.contact.friction(), tally, p.deterministic};
+  // With implicit lubrication the kernel evaluates the contacts alone; core/ImplicitLubrication adds the fluid.
+  const bool lubrication = p.fluid.enabled() && !p.fluid.implicit;
+  return {lubrication, lubrication && p.fluid.tangential_enabled(), p.contact.friction(), tally, p.deterministic};
 }
 
 /// Per-list-entry results of the deterministic variant: the force on the row particle i, and the torque arm

@@ -22,6 +22,10 @@ struct LubricationParams {
   bool surface_velocity = true;  ///< F^{l,t} from the relative surface velocity (true) or the paper's v_i − v_j
   double h_inner = 0.001;        ///< inner cut-off, in units of d_ij
   double h_outer = 0.05;         ///< outer cut-off, in units of d_ij
+  /// fluid.integration = "implicit": backward Euler in the lubrication part of each kick, solved iteratively
+  /// (core/ImplicitLubrication.hpp, docs/model.md §M16), so that lubrication sets no time-step limit.
+  bool implicit = false;
+  double implicit_tolerance = 1e-4;  ///< the solve's stopping tolerance (Eq. M16.4)
   bool enabled() const { return eta > 0.0; }
   bool tangential_enabled() const { return enabled() && tangential; }
 };

@@ -224,7 +224,8 @@ void Simulation::check_lubrication_damping(bool defer) {
   // A lower bound above 2/dt is certain divergence and stops the run; the upper one is reported. A_i travels through
   // the force (diagonal) and torque (off-diagonal) slots and the reverse exchange, since a pair is listed on one rank
   // only; forces are zeroed and recomputed right after every rebuild.
-  if (!params_.fluid.enabled()) return;
+  // Implicit lubrication (§M16) is stable at any damping rate: no bound applies.
+  if (!params_.fluid.enabled() || implicit_lubrication()) return;
   ScopedTimer timer(timers_.neighbor);  // part of the rebuild
   std::fill(store_.force.begin(), store_.force.end(), Vec3{});
   std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
@@ -373,9 +374,9 @@ void Simulation::build_gather_plan() {
   }
 }
 
-void Simulation::gather_pair_results() {
-  const Vec3* __restrict force = pair_results_.force.data();
-  const Vec3* __restrict arm = pair_results_.arm.data();
+void Simulation::gather_pair_results(PairResults& results) {
+  const Vec3* __restrict force = results.force.data();
+  const Vec3* __restrict arm = results.arm.data();
   for (std::size_t p = 0; p < store_.n_owned(); ++p) {
     Vec3 f{}, a{};
     for (std::uint32_t q = gather_offsets_[p]; q < gather_offsets_[p + 1]; ++q) {
@@ -447,26 +448,42 @@ void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool o
       compute_pair_forces(variant, store_, list_, history_, params_, tally_out, force_stats_, &pair_results_, {},
                           history_update);
     }
-    if (params_.deterministic) {
-      if (exchange_.size() > 1) {
-        ScopedTimer comm_timer(timers_.comm);
-        remote_force_.resize(remote_entries_.size());
-        remote_arm_.resize(remote_entries_.size());
-        for (std::size_t e = 0; e < remote_entries_.size(); ++e) {
-          remote_force_[e] = pair_results_.force[remote_entries_[e]];
-          remote_arm_[e] = pair_results_.arm[remote_entries_[e]];
-        }
-        exchange_.exchange_pair_results(remote_force_, remote_arm_, pair_results_.force.data() + list_.size(),
-                                        pair_results_.arm.data() + list_.size());
-      }
-      gather_pair_results();  // shares of remote particles went to their owners instead of a reverse exchange
-    }
+    if (params_.deterministic) sum_pair_results(pair_results_);
   }
   timers_.force -= waited;
   timers_.comm += waited;
-  if (params_.deterministic || reversed) return;
-  ScopedTimer timer(timers_.comm);
-  exchange_.reverse(store_);
+  if (!params_.deterministic && !reversed) {
+    ScopedTimer timer(timers_.comm);
+    exchange_.reverse(store_);
+  }
+  // The initial evaluation (Hold) precedes the first half kick alone, so its solve is for half a step.
+  if (implicit_lubrication())
+    solve_lubrication(history_update == HistoryUpdate::Hold ? 0.5 * params_.dt : params_.dt, tally);
+}
+
+void Simulation::sum_pair_results(PairResults& results) {
+  const std::size_t full = pair_results_.force.size();  // list entries + incoming remote shares (build_gather_plan)
+  if (results.force.size() < full) results.force.resize(full);
+  if (results.arm.size() < full) results.arm.resize(full);
+  if (exchange_.size() > 1) {
+    ScopedTimer comm_timer(timers_.comm);
+    remote_force_.resize(remote_entries_.size());
+    remote_arm_.resize(remote_entries_.size());
+    for (std::size_t e = 0; e < remote_entries_.size(); ++e) {
+      remote_force_[e] = results.force[remote_entries_[e]];
+      remote_arm_[e] = results.arm[remote_entries_[e]];
+    }
+    exchange_.exchange_pair_results(remote_force_, remote_arm_, results.force.data() + list_.size(),
+                                    results.arm.data() + list_.size());
+  }
+  gather_pair_results(results);  // shares of remote particles went to their owners instead of a reverse exchange
+}
+
+void Simulation::solve_lubrication(double h, bool tally) {
+  ScopedTimer timer(timers_.force);
+  ImplicitLubrication::Gather gather;
+  if (params_.deterministic) gather = [this](PairResults& r) { sum_pair_results(r); };
+  implicit_.solve(store_, list_, box_, params_, exchange_, gather, h, tally ? &tally_ : nullptr);
 }
 
 void Simulation::check_overlap(double global_max_overlap, bool initial) const {

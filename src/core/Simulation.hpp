@@ -6,6 +6,9 @@
 //            overlapped with the pairs that have no ghost partner.
 //
 // Velocity-dependent forces (lubrication, tangential history) see the half-step velocities, as in LAMMPS' Verlet.
+// With fluid.integration = "implicit" the pair forces are the contacts alone and the lubrication force follows from
+// the backward-Euler solve of docs/model.md §M16 (core/ImplicitLubrication.hpp) for the kick from this step's
+// half-step velocity to the next (the two half kicks around it apply that force).
 // Everything a rebuild does — migrate, spatial sort, halo plan, neighbour list, contact-history remap — sits behind
 // rebuild(), called from one place. A rebuild happens when the box flips or when
 //     2 max_i |x_i − x_i^ref,affine| + |Δγ| r_list > skin,
@@ -25,6 +28,7 @@
 
 #include "core/Box.hpp"
 #include "core/Exchange.hpp"
+#include "core/ImplicitLubrication.hpp"
 #include "core/NeighborList.hpp"
 #include "core/PairForces.hpp"
 #include "core/Params.hpp"
@@ -162,6 +166,9 @@ class Simulation {
   /// invocation (0 dry; docs/model.md §M8).
   double max_lubrication_damping_dt() const { return max_lubrication_damping_dt_; }
   double max_lubrication_damping_lower_dt() const { return max_lubrication_damping_lower_dt_; }
+  /// Whether lubrication is integrated implicitly (docs/model.md §M16), and the solves' counts of this invocation.
+  bool implicit_lubrication() const { return params_.fluid.enabled() && params_.fluid.implicit; }
+  const ImplicitLubricationStats& implicit_lubrication_stats() const { return implicit_.stats(); }
 
   /// Owned particles' current state.
   std::vector<ParticleState> owned_state() const;
@@ -209,7 +216,12 @@ class Simulation {
   /// initial state's, before the first step).
   void compute_forces(bool tally, HistoryUpdate history_update, bool overlap_halo = false);
   void build_gather_plan();
-  void gather_pair_results();
+  void gather_pair_results(PairResults& results);
+  /// Deterministic mode: per-entry results → per owned particle force and torque, remote shares through their
+  /// owners (exchange_pair_results), in partner-id order.
+  void sum_pair_results(PairResults& results);
+  /// The lubrication solve of docs/model.md §M16 for a kick of length h, after the contact forces.
+  void solve_lubrication(double h, bool tally);
   void snapshot_good_state();
   void sample();
   /// γ̇ V σ_yx: the power the sheared boundary puts in (docs/model.md §M15).
@@ -245,6 +257,7 @@ class Simulation {
   double max_lubrication_damping_dt_ = 0.0, max_lubrication_damping_lower_dt_ = 0.0;
   std::optional<InstabilityError> deferred_instability_;
   PairTally tally_;
+  ImplicitLubrication implicit_;
   PairForceStats force_stats_;  // from the last force evaluation, checked (over all ranks) at the next step
   std::vector<StressSample> samples_;
   std::vector<ParticleState> last_good_;

@@ -18,7 +18,7 @@ TimeStepLimits automatic_time_step(const ContactParams& contact, const Lubricati
   const double k_eff = contact.friction() ? std::max(contact.kn, 3.5 * contact.kt) : contact.kn;
   limits.contact = kContactStepFraction * std::sqrt(m_min / k_eff);
   limits.lubrication = std::numeric_limits<double>::infinity();
-  if (fluid.enabled()) {
+  if (fluid.enabled() && !fluid.implicit) {  // implicit lubrication (§M16) sets no limit
     const double m_red = 0.5 * m_min;
     const double d_ij = 0.5 * d_min;
     const double damping = 1.5 * std::numbers::pi * fluid.eta * d_ij * d_ij / (fluid.h_inner * d_ij);

@@ -2,6 +2,7 @@
 //
 //   contact:      dt_c = f_c sqrt(m_min / k_n)                       (the stiffest, lightest contact)
 //   lubrication:  dt_l = f_l 2 m_red / c,  c = 3π η d_ij² / (2 h_in)  (explicit damping at the inner cut-off)
+//                 (none with fluid.integration = "implicit", docs/model.md §M16: the solve is L-stable)
 //   shear:        dt_s = f_s / γ̇                                      (strain per step)
 //
 // The fractions come from bench/bench_accuracy.py (1000 spheres, table in bench/README.md):

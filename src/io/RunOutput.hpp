@@ -68,6 +68,10 @@ struct RunReport {
   std::string energy_verdict;  ///< "ok", "warning" (|ε| > kEnergyResidualWarn), "unstable" or "undefined"
   /// The largest upper and lower bounds λ dt on the lubrication damping met at a rebuild (docs/model.md §M8).
   double lubrication_damping_dt = 0.0, lubrication_damping_lower_dt = 0.0;
+  /// fluid.integration = "implicit" (docs/model.md §M16): the integration and the lubrication solves' sweeps.
+  std::string integration = "explicit";
+  double implicit_sweeps_mean = 0.0, implicit_condition_max = 0.0;
+  std::int64_t implicit_sweeps_max = 0, implicit_unconverged = 0;
 };
 
 void write_summary_json(const std::string& path, const Scene& scene, const RunReport& report);

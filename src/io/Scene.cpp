@@ -138,6 +138,20 @@ std::vector<KeySpec> physics_keys() {
        }},
       {"fluid.h_outer", Kind::Float, "0.05", "outer lubrication cut-off, in d_ij, h_inner < h_outer <= 1",
        [](Scene& s, const Value& v) { s.h_outer = positive_up_to(v, 1.0, "must lie in (0, 1]"); }},
+      {"fluid.integration", Kind::String, "\"explicit\"",
+       "\"explicit\" (lubrication in the velocity Verlet kicks; it limits dt) or \"implicit\" (backward Euler in "
+       "the lubrication, docs/model.md M16; dt from the contacts and the shear alone)",
+       [](Scene& s, const Value& v) {
+         if (v.s != "explicit" && v.s != "implicit") out_of_range("must be \"explicit\" or \"implicit\"");
+         s.integration = v.s;
+       }},
+      {"fluid.implicit_tolerance", Kind::Float, "1e-4",
+       "fluid.integration = \"implicit\": the solve's relative stopping tolerance (docs/model.md M16.4), in "
+       "[1e-12, 0.1]",
+       [](Scene& s, const Value& v) {
+         if (!(v.f >= 1e-12 && v.f <= 0.1)) out_of_range("must lie in [1e-12, 0.1]");
+         s.implicit_tolerance = v.f;
+       }},
       {"shear.gammadot_hat", Kind::Float, "0", "shear rate gammadot sqrt(rho d^3 / k_n), in [0, 10] (0: no shear)",
        [](Scene& s, const Value& v) { s.gammadot_hat = number_in(v, 0.0, 10.0, "must lie in [0, 10]"); }},
   };
@@ -526,6 +540,8 @@ core::SimulationParams Scene::simulation_params(double d_min) const {
   p.fluid.surface_velocity = surface_velocity;
   p.fluid.h_inner = h_inner;
   p.fluid.h_outer = h_outer;
+  p.fluid.implicit = integration == "implicit";
+  p.fluid.implicit_tolerance = implicit_tolerance;
   p.shear_rate = gammadot_hat;
   p.dt = dt ? *dt : core::automatic_time_step(p.contact, p.fluid, d_min, gammadot_hat).chosen;
   p.skin = skin;
@@ -650,7 +666,8 @@ std::string resolved_scene_toml(const Scene& s, double dt) {
   out << "[contact]\nmu_p = " << s.mu_p << "\nkt_over_kn = " << s.kt_over_kn << "\n";
   out << "[fluid]\neta_hat = " << s.eta_hat << "\ntangential = " << boolean(s.tangential_lubrication)
       << "\nsurface_velocity = " << boolean(s.surface_velocity) << "\nh_inner = " << s.h_inner
-      << "\nh_outer = " << s.h_outer << "\n";
+      << "\nh_outer = " << s.h_outer << "\nintegration = " << quoted(s.integration)
+      << "\nimplicit_tolerance = " << s.implicit_tolerance << "\n";
   out << "[shear]\ngammadot_hat = " << s.gammadot_hat << "\n";
   out << "[run]\n";
   if (s.strain) out << "strain = " << *s.strain << "\n";

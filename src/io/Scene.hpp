@@ -51,6 +51,8 @@ struct Scene {
   bool surface_velocity = true;
   double h_inner = 0.001;
   double h_outer = 0.05;
+  std::string integration = "explicit";  ///< fluid.integration: "explicit" or "implicit" (docs/model.md §M16)
+  double implicit_tolerance = 1e-4;
   double gammadot_hat = 0.0;
   // [run]
   std::optional<double> strain;       ///< total strain to run

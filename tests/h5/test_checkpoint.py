@@ -133,6 +133,25 @@ def check_other_ranks(rheodem, scene, work, failures):
                             f"{p.get('restarted_at_step')}")
 
 
+def check_implicit(rheodem, scene, work, failures):
+    """fluid.integration = "implicit" (docs/model.md M16) at eta_hat = 0.05, 20x its explicit step limit: a restart on
+    2 ranks gives the uninterrupted run's bits, and with parallel.deterministic a checkpoint of 1 rank continues on 3
+    to the same bits."""
+    imp = ["--set", 'fluid.integration="implicit"', "--set", "fluid.eta_hat=0.05"]
+    steps, first = 900, 400
+    for ranks, later, det in ((2, 2, []), (1, 3, ["--set", "parallel.deterministic=true"])):
+        what = f"implicit lubrication, {ranks} rank(s) continued on {later}"
+        full, part = os.path.join(work, f"implicit-full-{ranks}"), os.path.join(work, f"implicit-part-{ranks}")
+        run(rheodem, ranks, [scene, "--out", full, "--set", f"run.steps={steps}"] + imp + det)
+        run(rheodem, ranks, [scene, "--out", part, "--set", f"run.steps={first}"] + imp + det)
+        run(rheodem, later, ["--restart", os.path.join(part, "checkpoint.h5"), "--set", f"run.steps={steps}"])
+        same_outputs(full, part, failures, what, stress_bits=ranks == later)
+        import json
+        summary = json.load(open(os.path.join(full, "summary.json")))
+        if summary["time_step"].get("integration") != "implicit" or summary["time_step"]["limited_by"] == "lubrication":
+            failures.append(f"{what}: summary.json time_step says {summary['time_step']}")
+
+
 def check_sigusr1_mpiexec(rheodem, scene, work, failures):
     """SIGUSR1 to mpiexec (which forwards it to every rank): a clean stop on 2 ranks, then the same bits."""
     out = os.path.join(work, "sigusr1")
@@ -314,10 +333,10 @@ def main():
     scene = fresh_work(work, SCENE % STEPS)
     failures = []
     rng = random.Random(7)
-    for check in (check_same_ranks, check_other_ranks, check_sigterm, check_sigusr1_mpiexec, check_errors):
+    for check in (check_same_ranks, check_other_ranks, check_implicit, check_sigterm, check_sigusr1_mpiexec, check_errors):
         check(rheodem, scene, work, failures)
     check_sigkill(rheodem, scene, work, failures, rng)
-    return report(failures, "checkpoint/restart: same ranks (1, 2, 3 + metis), 1 -> 3 ranks deterministic, SIGTERM, "
+    return report(failures, "checkpoint/restart: same ranks (1, 2, 3 + metis), 1 -> 3 ranks deterministic, implicit lubrication, SIGTERM, "
                   "SIGKILL x3, SIGUSR1 via mpiexec, 6 damaged checkpoints, another run's and a damaged run.h5: all as "
                   "expected")
 
