@@ -16,7 +16,7 @@ of RUN (the first DISCARD of it discarded):
   cutoff 0.1       fluid.h_outer = 0.1 d_ij instead of 0.05 (the paper says the cut-off changes nothing)
   auto             dt x 1 alone (the explicit automatic step); implicit1: the implicit variant at the default tol
   implicit [tol T] fluid.integration = "implicit" (docs/model.md M16) at its own automatic step (contacts and
-                   shear alone), fluid.implicit_tolerance T (default 1e-4); the regimes viscous-1e-2 and viscous-1e-1
+                   shear alone), fluid.implicit_tolerance T (default 1e-3); the regimes viscous-1e-2 and viscous-1e-1
                    are the viscous point at eta_hat = 1e-2 and 0.1
 
 The reference is dt = --reference-factor x dt_auto (0.25 unless given); PREP, RUN and DISCARD are --prep, --run and
@@ -69,7 +69,7 @@ def variants(kinds):
     if "implicit" in kinds:
         out += [("implicit", {"fluid.integration": '"implicit"'})]
         out += [(f"implicit tol {t:g}", {"fluid.integration": '"implicit"', "fluid.implicit_tolerance": t})
-                for t in (1e-3, 1e-6)]
+                for t in (1e-4, 1e-6)]
     if "auto" in kinds and "dt" not in kinds:
         out += [("dt x 1", {"dt_factor": 1.0})]
     if "implicit1" in kinds:
@@ -219,6 +219,7 @@ def figure(tables, path):
 
 
 def main():
+    global PREP, RUN, DISCARD, REFERENCE_FACTOR
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "accuracy"))
@@ -233,7 +234,6 @@ def main():
     ap.add_argument("--reference-factor", type=float, default=REFERENCE_FACTOR)
     ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args()
-    global PREP, RUN, DISCARD, REFERENCE_FACTOR
     PREP, RUN, DISCARD, REFERENCE_FACTOR = args.prep, args.run, args.discard, args.reference_factor
     regimes = args.regimes.split(",")
     if any(r not in REGIMES for r in regimes):

@@ -44,6 +44,8 @@ TEST_CASE("bad input: a clear error naming the key, a non-zero exit, nothing wri
       {"--set fluid.viscosity=1", "unknown key 'fluid.viscosity'"},
       {"--set packing.phi=0.8", "packing.phi must lie in (0, 0.74)"},
       {"--set fluid.eta_hat=-1", "fluid.eta_hat must lie in [0, 100]"},
+      {"--set fluid.integration=semi", "fluid.integration must be \"explicit\" or \"implicit\""},
+      {"--set fluid.implicit_tolerance=1", "fluid.implicit_tolerance must lie in [1e-12, 0.1]"},
       {"--set particles.count=1", "particles.count must be an integer in [2, 1e8]"},
       {"--set initial.file=/nonexistent.csv --set box.lengths=[5,5,5]", "'/nonexistent.csv' cannot be opened"},
   };

@@ -131,6 +131,7 @@ std::string kernel_name(const core::SimulationParams& p) {
                       ? (p.fluid.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
                       : "dry";
   s += p.contact.friction() ? " + frictional contact" : " + frictionless contact";
+  if (p.fluid.enabled() && p.fluid.implicit) s += ", implicit lubrication (docs/model.md M16)";
   return s;
 }
 

@@ -24,46 +24,77 @@ FieldSet velocity_fields(const LubricationParams& p) {
 
 }  // namespace
 
-void ImplicitLubrication::sweep(ParticleStore& store, const SimulationParams& params, Exchange& exchange,
-                                const Gather& gather) {
-  // F_L = −R(x) U + b pair by pair (Eq. 1 with the coefficients of this solve), the force on i and −F on j, the
-  // torques r (−n) × F^t on both (§M4): the same law as the explicit kernel (core/PairForces.cpp).
-  const bool tangential = params.fluid.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(params.fluid);
-  const bool deterministic = static_cast<bool>(gather);
+template <bool Tangential, bool Torques, bool Deterministic, bool Keep>
+void ImplicitLubrication::sweep_pairs(ParticleStore& store) {
   const Vec3* __restrict v = store.v.data();
   const Vec3* __restrict w = store.omega.data();
   const double* __restrict radius = store.radius.data();
   Vec3* __restrict f = store.force.data();
   Vec3* __restrict t = store.torque.data();
+  const Pair* __restrict pairs = pairs_.data();
+  Vec3* __restrict keep_fn = pair_fn_.data();
+  Vec3* __restrict keep_ft = pair_ft_.data();
+  Vec3* __restrict out_f = results_.force.data();
+  Vec3* __restrict out_arm = results_.arm.data();
+  const std::size_t n_pairs = pairs_.size();
+  for (std::size_t a = 0; a < n_pairs; ++a) {
+    const Pair& p = pairs[a];
+    const Vec3 v_ij = v[p.i] - v[p.j];
+    const Vec3 fn = (-p.cn * dot(v_ij, p.n)) * p.n;
+    Vec3 ft{}, arm{};
+    if constexpr (Tangential) {
+      const Vec3 vt = Torques ? v_ij - cross(radius[p.i] * w[p.i] + radius[p.j] * w[p.j], p.n) : v_ij;
+      ft = -p.ct * tangential_part(vt, p.n);
+      if constexpr (Torques) arm = cross(-p.n, ft);
+    }
+    if constexpr (Keep) {
+      keep_fn[a] = fn;
+      keep_ft[a] = ft;
+    }
+    const Vec3 fp = fn + ft;
+    if constexpr (Deterministic) {
+      out_f[p.k] = fp;
+      out_arm[p.k] = arm;
+    } else {
+      f[p.i] += fp;
+      f[p.j] -= fp;
+      if constexpr (Torques) {
+        t[p.i] += radius[p.i] * arm;
+        t[p.j] += radius[p.j] * arm;
+      }
+    }
+  }
+}
+
+void ImplicitLubrication::sweep(ParticleStore& store, const SimulationParams& params, Exchange& exchange,
+                                const Gather& gather, bool keep) {
+  // F_L = −R(x) U + b pair by pair (Eq. 1 with the coefficients of this solve), the force on i and −F on j, the
+  // torques r (−n) × F^t on both (§M4): the same law as the explicit kernel (core/PairForces.cpp). `keep` stores
+  // each pair's force for the tally.
+  const bool tangential = params.fluid.tangential_enabled();
+  const bool torques = tangential && lubrication_torques(params.fluid);
+  const bool deterministic = static_cast<bool>(gather);
   if (!deterministic) {
     std::fill(store.force.begin(), store.force.end(), Vec3{});
     std::fill(store.torque.begin(), store.torque.end(), Vec3{});
   }
-  const std::size_t n_pairs = pairs_.size();
-  for (std::size_t a = 0; a < n_pairs; ++a) {
-    const Pair& p = pairs_[a];
-    const Vec3 v_ij = v[p.i] - v[p.j];
-    const Vec3 fn = (-p.cn * dot(v_ij, p.n)) * p.n;
-    Vec3 ft{}, arm{};
-    if (tangential) {
-      const Vec3 vt = torques ? v_ij - cross(radius[p.i] * w[p.i] + radius[p.j] * w[p.j], p.n) : v_ij;
-      ft = -p.ct * tangential_part(vt, p.n);
-      if (torques) arm = cross(-p.n, ft);
-    }
-    pair_fn_[a] = fn;
-    pair_ft_[a] = ft;
-    const Vec3 fp = fn + ft;
-    if (deterministic) {
-      results_.force[p.k] = fp;
-      results_.arm[p.k] = arm;
-    } else {
-      f[p.i] += fp;
-      f[p.j] -= fp;
-      t[p.i] += radius[p.i] * arm;
-      t[p.j] += radius[p.j] * arm;
-    }
-  }
+  using Fn = void (ImplicitLubrication::*)(ParticleStore&);
+  static constexpr Fn kTable[] = {
+      &ImplicitLubrication::sweep_pairs<false, false, false, false>,
+      &ImplicitLubrication::sweep_pairs<false, false, false, true>,
+      &ImplicitLubrication::sweep_pairs<false, false, true, false>,
+      &ImplicitLubrication::sweep_pairs<false, false, true, true>,
+      &ImplicitLubrication::sweep_pairs<true, false, false, false>,
+      &ImplicitLubrication::sweep_pairs<true, false, false, true>,
+      &ImplicitLubrication::sweep_pairs<true, false, true, false>,
+      &ImplicitLubrication::sweep_pairs<true, false, true, true>,
+      &ImplicitLubrication::sweep_pairs<true, true, false, false>,
+      &ImplicitLubrication::sweep_pairs<true, true, false, true>,
+      &ImplicitLubrication::sweep_pairs<true, true, true, false>,
+      &ImplicitLubrication::sweep_pairs<true, true, true, true>,
+  };
+  const std::size_t index = (torques ? 8u : tangential ? 4u : 0u) | (deterministic ? 2u : 0u) | (keep ? 1u : 0u);
+  (this->*kTable[index])(store);
   if (deterministic)
     gather(results_);
   else
@@ -191,26 +222,39 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
     inertia_[p] = 1.0 / store.inv_inertia[p];
   }
   const FieldSet fields = velocity_fields(fluid);
+  const bool keep = tally != nullptr;
   auto residual = [&]() {
     // r and the two maxima of the stop test, squared (the same order, no square roots).
     const Vec3* __restrict v = store.v.data();
     const Vec3* __restrict w = store.omega.data();
     const Vec3* __restrict f = store.force.data();
     const Vec3* __restrict t = store.torque.data();
-    double m[2] = {0.0, 0.0};  // max |M⁻¹r|², max |x − U⁻|²
+    const Vec3* __restrict v0 = v0_.data();
+    const Vec3* __restrict w0 = w0_.data();
+    const Vec3* __restrict fc = fc_.data();
+    const Vec3* __restrict tc = tc_.data();
+    const double* __restrict mass = mass_.data();
+    const double* __restrict inertia = inertia_.data();
+    const double* __restrict inv_mass = store.inv_mass.data();
+    const double* __restrict inv_inertia = store.inv_inertia.data();
+    const double* __restrict radius = store.radius.data();
+    Vec3* __restrict rv = rv_.data();
+    Vec3* __restrict rw = rw_.data();
+    double m0 = 0.0, m1 = 0.0;  // max |M⁻¹r|², max |x − U⁻|²
     for (std::size_t p = 0; p < n; ++p) {
-      const double r2 = store.radius[p] * store.radius[p];
-      const Vec3 dv = v[p] - v0_[p], dw = w[p] - w0_[p];
-      rv_[p] = h * (fc_[p] + f[p]) - mass_[p] * dv;
-      rw_[p] = h * (tc_[p] + t[p]) - inertia_[p] * dw;
-      const double im = store.inv_mass[p], ii = store.inv_inertia[p];
-      m[0] = std::max({m[0], im * im * norm2(rv_[p]), r2 * ii * ii * norm2(rw_[p])});
-      m[1] = std::max({m[1], norm2(dv), r2 * norm2(dw)});
+      const double r2 = radius[p] * radius[p];
+      const Vec3 dv = v[p] - v0[p], dw = w[p] - w0[p];
+      rv[p] = h * (fc[p] + f[p]) - mass[p] * dv;
+      rw[p] = h * (tc[p] + t[p]) - inertia[p] * dw;
+      const double im = inv_mass[p], ii = inv_inertia[p];
+      m0 = std::max(m0, std::max(im * im * norm2(rv[p]), r2 * ii * ii * norm2(rw[p])));
+      m1 = std::max(m1, std::max(norm2(dv), r2 * norm2(dw)));
     }
+    double m[2] = {m0, m1};
     exchange.max_all(m);
     return m[0] <= tol * tol * m[1];
   };
-  sweep(store, params, exchange, gather);
+  sweep(store, params, exchange, gather, keep);
   std::int64_t sweeps = 1;
   bool converged = residual();
   if (!converged && kappa > 1.0) {
@@ -223,20 +267,34 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
       dw_[p] = (pw_inv_[p] / theta) * rw_[p];
     }
     while (sweeps < cap) {
-      for (std::size_t p = 0; p < n; ++p) {
-        store.v[p] += dv_[p];
-        store.omega[p] += dw_[p];
+      {
+        Vec3* __restrict v = store.v.data();
+        Vec3* __restrict w = store.omega.data();
+        const Vec3* __restrict dv = dv_.data();
+        const Vec3* __restrict dw = dw_.data();
+        for (std::size_t p = 0; p < n; ++p) {
+          v[p] += dv[p];
+          w[p] += dw[p];
+        }
       }
       exchange.forward(store, box, fields);
-      sweep(store, params, exchange, gather);
+      sweep(store, params, exchange, gather, keep);
       ++sweeps;
       converged = residual();
       if (converged) break;
       const double rho_next = 1.0 / (2.0 * sigma - rho);
       const double a = rho_next * rho, b = 2.0 * rho_next / delta;
-      for (std::size_t p = 0; p < n; ++p) {
-        dv_[p] = a * dv_[p] + (b * pv_inv_[p]) * rv_[p];
-        dw_[p] = a * dw_[p] + (b * pw_inv_[p]) * rw_[p];
+      {
+        Vec3* __restrict dv = dv_.data();
+        Vec3* __restrict dw = dw_.data();
+        const Vec3* __restrict rv = rv_.data();
+        const Vec3* __restrict rw = rw_.data();
+        const double* __restrict pv_inv = pv_inv_.data();
+        const double* __restrict pw_inv = pw_inv_.data();
+        for (std::size_t p = 0; p < n; ++p) {
+          dv[p] = a * dv[p] + (b * pv_inv[p]) * rv[p];
+          dw[p] = a * dw[p] + (b * pw_inv[p]) * rw[p];
+        }
       }
       rho = rho_next;
     }

@@ -67,7 +67,9 @@ class ImplicitLubrication {
     double cn, ct;          ///< normal and tangential coefficients of Eq. 1 at the clamped gap
   };
   /// F_L at the store's current velocities into store.force/torque of the owned spheres (ghost shares summed).
-  void sweep(ParticleStore& store, const SimulationParams& params, Exchange& exchange, const Gather& gather);
+  void sweep(ParticleStore& store, const SimulationParams& params, Exchange& exchange, const Gather& gather, bool keep);
+  template <bool Tangential, bool Torques, bool Deterministic, bool Keep>
+  void sweep_pairs(ParticleStore& store);
   void tally_update(ParticleStore& store, const Box& box, const SimulationParams& params, Exchange& exchange, double h,
                     PairTally& tally);
 

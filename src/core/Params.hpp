@@ -25,7 +25,7 @@ struct LubricationParams {
   /// fluid.integration = "implicit": backward Euler in the lubrication part of each kick, solved iteratively
   /// (core/ImplicitLubrication.hpp, docs/model.md §M16), so that lubrication sets no time-step limit.
   bool implicit = false;
-  double implicit_tolerance = 1e-4;  ///< the solve's stopping tolerance (Eq. M16.4)
+  double implicit_tolerance = 1e-3;  ///< the solve's stopping tolerance (Eq. M16.4)
   bool enabled() const { return eta > 0.0; }
   bool tangential_enabled() const { return enabled() && tangential; }
 };

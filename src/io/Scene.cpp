@@ -145,7 +145,7 @@ std::vector<KeySpec> physics_keys() {
          if (v.s != "explicit" && v.s != "implicit") out_of_range("must be \"explicit\" or \"implicit\"");
          s.integration = v.s;
        }},
-      {"fluid.implicit_tolerance", Kind::Float, "1e-4",
+      {"fluid.implicit_tolerance", Kind::Float, "1e-3",
        "fluid.integration = \"implicit\": the solve's relative stopping tolerance (docs/model.md M16.4), in "
        "[1e-12, 0.1]",
        [](Scene& s, const Value& v) {

@@ -52,7 +52,7 @@ struct Scene {
   double h_inner = 0.001;
   double h_outer = 0.05;
   std::string integration = "explicit";  ///< fluid.integration: "explicit" or "implicit" (docs/model.md §M16)
-  double implicit_tolerance = 1e-4;
+  double implicit_tolerance = 1e-3;
   double gammadot_hat = 0.0;
   // [run]
   std::optional<double> strain;       ///< total strain to run
