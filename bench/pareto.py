@@ -3,7 +3,7 @@
 
   /usr/bin/python3 bench/pareto.py [--rheodem BIN] [--out DIR] [--regimes viscous,inertial,quasistatic,
       intermediate,soft-viscous] [--seeds 6] [--regime-seeds inertial=24,...] [--count 1000] [--workers 2]
-      [--variants dt,skin,cadence,cutoff] [--update]
+      [--variants dt,skin,cadence,cutoff] [--update] [--prep 1.0] [--run 2.0] [--discard 0.5] [--reference-factor 0.25]
 
 For each regime's state point (REGIMES below, N = --count) and each seed, one preparation run shears a fresh packing
 to a strain of PREP (the start-up transient), and every variant then continues from that same state for a strain
@@ -14,6 +14,13 @@ of RUN (the first DISCARD of it discarded):
   skin S           run.skin in {0.05, 0.3} (default 0.1)
   cadence K        run.sample_every in {10, 200} (default 50)
   cutoff 0.1       fluid.h_outer = 0.1 d_ij instead of 0.05 (the paper says the cut-off changes nothing)
+  auto             dt x 1 alone (the explicit automatic step); implicit1: the implicit variant at the default tol
+  implicit [tol T] fluid.integration = "implicit" (docs/model.md M16) at its own automatic step (contacts and
+                   shear alone), fluid.implicit_tolerance T (default 1e-3); the regimes viscous-1e-2 and viscous-1e-1
+                   are the viscous point at eta_hat = 1e-2 and 0.1
+
+The reference is dt = --reference-factor x dt_auto (0.25 unless given); PREP, RUN and DISCARD are --prep, --run and
+--discard.
 
 Variants from one preparation share their start, so each seed gives a paired difference against its reference;
 the error of a variant is the mean over seeds of (q_variant - q_reference) / <q_reference>, with the standard error
@@ -46,12 +53,15 @@ REGIMES = {
     "quasistatic": {"packing.phi": 0.62, "fluid.eta_hat": 2e-5, "shear.gammadot_hat": 1e-3},
     "intermediate": {"packing.phi": 0.50, "fluid.eta_hat": 5e-5, "shear.gammadot_hat": 0.2},
     "soft-viscous": {"packing.phi": 0.50, "fluid.eta_hat": 2.15e-3, "shear.gammadot_hat": 0.2},
+    "viscous-1e-2": {"packing.phi": 0.50, "fluid.eta_hat": 1e-2, "shear.gammadot_hat": 1e-3},
+    "viscous-1e-1": {"packing.phi": 0.50, "fluid.eta_hat": 1e-1, "shear.gammadot_hat": 1e-3},
 }
+REFERENCE_FACTOR = 0.25
 DT_FACTORS = (0.5, 1.0, 2.0, 4.0)
 
 
 def variants(kinds):
-    out = [("reference", {"dt_factor": 0.25})]
+    out = [("reference", {"dt_factor": REFERENCE_FACTOR})]
     if "dt" in kinds:
         out += [(f"dt x {f:g}", {"dt_factor": f}) for f in DT_FACTORS]
     if "skin" in kinds:
@@ -60,6 +70,14 @@ def variants(kinds):
         out += [(f"cadence {k}", {"run.sample_every": k}) for k in (10, 200)]
     if "cutoff" in kinds:
         out += [("cutoff 0.1", {"fluid.h_outer": 0.1})]
+    if "implicit" in kinds:
+        out += [("implicit", {"fluid.integration": '"implicit"'})]
+        out += [(f"implicit tol {t:g}", {"fluid.integration": '"implicit"', "fluid.implicit_tolerance": t})
+                for t in (1e-4, 1e-6)]
+    if "auto" in kinds and "dt" not in kinds:
+        out += [("dt x 1", {"dt_factor": 1.0})]
+    if "implicit1" in kinds:
+        out += [("implicit", {"fluid.integration": '"implicit"'})]
     return out
 
 
@@ -104,7 +122,9 @@ def run_variant(exe, work, regime, seed, name, change, start, dt_auto, count):
     if code == 0 and summary and "sigma_xy" in summary:
         row.update(sigma_xy=summary["sigma_xy"]["mean"], pressure=summary["pressure"]["mean"],
                    wall_per_strain=summary["wall_seconds"] / RUN, dt=summary["dt"],
-                   residual=summary.get("energy_balance", {}).get("residual", math.nan))
+                   residual=summary.get("energy_balance", {}).get("residual", math.nan),
+                   sweeps=summary["time_step"].get("implicit_sweeps_mean", 0.0),
+                   sweeps_max=summary["time_step"].get("implicit_sweeps_max", 0))
     else:  # the line that says why: an error, the stop of an unstable run, or no average; else the last one
         lines = [x for x in err.strip().splitlines() if x.strip()]
         why = [x for x in lines if any(w in x for w in ("error", "unstable", "no steady-state average"))]
@@ -129,6 +149,8 @@ def aggregate(rows, regime, names):
             entry["wall_per_strain"] = statistics.fmean(v["wall_per_strain"] for v, _ in done)
             entry["dt"] = done[0][0]["dt"]
             entry["residual"] = max((abs(v["residual"]) for v, _ in done), default=math.nan)
+            entry["sweeps"] = statistics.fmean(v["sweeps"] for v, _ in done)
+            entry["sweeps_max"] = max(v["sweeps_max"] for v, _ in done)
             for q in ("sigma_xy", "pressure"):
                 d = [(v[q] - r[q]) / ref_mean[q] for v, r in done]
                 entry[f"error_{q}"] = statistics.fmean(d)
@@ -174,21 +196,23 @@ def within_one_percent(entry):
 
 
 def report(tables, seeds, count):
-    lines = [f"N = {count}, {seeds} seed(s) per regime (the seeds column counts each variant's); from a state sheared to a strain of {PREP:g}, a strain of "
-             f"{RUN:g} per variant with {DISCARD:g} discarded; errors relative to dt_auto/4, paired by seed.", ""]
+    lines = [f"N = {count}, {seeds} seed(s) per regime (the seeds column counts each variant's); from a state "
+             f"sheared to a strain of {PREP:g}, a strain of {RUN:g} per variant with {DISCARD:g} discarded; errors "
+             f"relative to {REFERENCE_FACTOR:g} dt_auto, paired by seed.", ""]
     for regime, entries in tables.items():
         on_front = {e["variant"] for e in front(entries)}
         lines += [f"### {regime}", "", "| variant | dt | wall s / strain | error σ_xy | error P | max |residual| | "
-                  "seeds (failed) | front |", "|---|---|---|---|---|---|---|---|"]
+                  "sweeps mean (max) | seeds (failed) | front |", "|---|---|---|---|---|---|---|---|---|"]
         for e in entries:
             if "error_sigma_xy" not in e:
                 why = e.get("failure", "")
-                lines.append(f"| {e['variant']} | {why[:90]} | | | | | {e['seeds']} ({e['failed']}) | |")
+                lines.append(f"| {e['variant']} | {why[:90]} | | | | | | {e['seeds']} ({e['failed']}) | |")
                 continue
+            sweeps = f"{e['sweeps']:.3g} ({int(e['sweeps_max'])})" if e.get("sweeps") else ""  # implicit runs only
             lines.append(f"| {e['variant']} | {e['dt']:.4g} | {e['wall_per_strain']:.3g} | "
                          f"{100 * e['error_sigma_xy']:+.2f}% ± {100 * e['error_sigma_xy_stderr']:.2f} | "
                          f"{100 * e['error_pressure']:+.2f}% ± {100 * e['error_pressure_stderr']:.2f} | "
-                         f"{e['residual']:.2g} | {e['seeds']} ({e['failed']}) | "
+                         f"{e['residual']:.2g} | {sweeps} | {e['seeds']} ({e['failed']}) | "
                          f"{'yes' if e['variant'] in on_front else ''} |")
         ok = [f for f in DT_FACTORS if any(e["variant"] == f"dt x {f:g}" and within_one_percent(e) for e in entries)]
         margin = max(ok) if ok else None
@@ -227,6 +251,7 @@ def figure(tables, path):
 
 
 def main():
+    global PREP, RUN, DISCARD, REFERENCE_FACTOR
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "accuracy"))
@@ -237,7 +262,13 @@ def main():
     ap.add_argument("--update", action="store_true", help="keep DIR/pareto.csv's rows of the regimes not run")
     ap.add_argument("--count", type=int, default=1000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--prep", type=float, default=PREP)
+    ap.add_argument("--run", type=float, default=RUN)
+    ap.add_argument("--discard", type=float, default=DISCARD)
+    ap.add_argument("--reference-factor", type=float, default=REFERENCE_FACTOR)
+    ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args()
+    PREP, RUN, DISCARD, REFERENCE_FACTOR = args.prep, args.run, args.discard, args.reference_factor
     regimes = args.regimes.split(",")
     if any(r not in REGIMES for r in regimes):
         sys.exit(f"pareto.py: unknown regime in {regimes}; known: {list(REGIMES)}")
@@ -270,7 +301,8 @@ def main():
     with open(os.path.join(args.out, "pareto.md.tmp"), "w") as f:
         f.write("\n".join(lines) + "\n")
     os.replace(os.path.join(args.out, "pareto.md.tmp"), os.path.join(args.out, "pareto.md"))
-    figure(tables, os.path.join(args.out, "pareto.png"))
+    if not args.no_figure:
+        figure(tables, os.path.join(args.out, "pareto.png"))
     print("\n".join(lines))
 
 
