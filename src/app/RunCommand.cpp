@@ -131,6 +131,7 @@ std::string kernel_name(const core::SimulationParams& p) {
                       ? (p.fluid.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
                       : "dry";
   s += p.contact.friction() ? " + frictional contact" : " + frictionless contact";
+  if (p.fluid.enabled() && p.fluid.implicit) s += ", implicit lubrication (docs/model.md M16)";
   return s;
 }
 
@@ -803,6 +804,14 @@ void assess_results(io::RunReport& report, const core::Simulation& sim, const io
   assess_energy_balance(report, sim.samples());
   report.lubrication_damping_dt = sim.max_lubrication_damping_dt();
   report.lubrication_damping_lower_dt = sim.max_lubrication_damping_lower_dt();
+  if (sim.implicit_lubrication()) {
+    const core::ImplicitLubricationStats& st = sim.implicit_lubrication_stats();
+    report.integration = "implicit";
+    report.implicit_sweeps_mean = st.mean_sweeps();
+    report.implicit_sweeps_max = st.max_sweeps;
+    report.implicit_condition_max = st.max_condition;
+    report.implicit_unconverged = st.unconverged;
+  }
 }
 
 void print_steady_state(const analysis::SteadyState& s) {
