@@ -148,11 +148,14 @@ wait_running() {
   done
   return 1
 }
-# Lifts Slurm's start delay of a requeued task once it is pending again.
+# Lifts Slurm's start delay of a requeued task once it is pending again. Not at once: the node revokes the old
+# launch credential when the requeued job's first run is torn down, and a relaunch within that moment is refused
+# ("Job credential revoked", the task then fails) — the race Slurm's own delay avoids; 3 s clear it.
 release_when_requeued() {
   for _ in $(seq 1 300); do
     if scontrol show job "${JOB}_$1" 2>/dev/null | grep -q "JobState=PENDING.*" && \
        scontrol show job "${JOB}_$1" | grep -q "Restarts=1"; then
+      sleep 3
       scontrol update JobId="${JOB}_$1" StartTime=now && return 0
     fi
     sleep 0.2
