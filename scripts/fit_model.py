@@ -22,20 +22,21 @@ What it fits, each with an uncertainty:
     reduced chi^2 when it exceeds 1, and a bootstrap over state points (--bootstrap, default 100) as a check;
  2. mu(K) (Eq. 9): mu_1, mu_a, mu_b and alpha_k from mu against I_V and I_I (points with gammadot_hat <=
     --mu-max-rate, 0.1: the paper excludes higher rates), all four >= 0 so that mu(K) rises with K;
- 3. the divergence exponents of P (Fig. 7): log-log slopes of P/(eta_hat gammadot) (viscous) and P/gammadot^2
-    (inertial) against phi_c - phi and of P (quasistatic) against phi - phi_c, at the fitted phi_c, over points
-    where that term carries >= --purity (0.9) of P and gammadot_hat <= --hard-rate (1e-3: hard particles; the
-    paper's St = 0.1 and St = 10 sets qualify); and, as the
-    paper's Fig. 7 draws them, directly at fixed Stokes number: the rows at St = 0.1 (viscous) and St = 10
-    (inertial) with gammadot_hat <= --hard-rate (1e-3: hard particles) below phi_c by more than twice its error,
-    at the phi_c of the pressure
-    divergence (route b, else the model fit; --divergence-phi-c X: at X) and at that phi_c -+ its error (the exponent moves with phi_c) — this
-    needs no model, so the purity rule's re-classification after each refit cannot drop a set;
+ 3. the divergence exponents of P (Fig. 7), as the paper draws them, at fixed Stokes number: the rows at St = 0.1
+    (viscous, P/(eta_hat gammadot)) and St = 10 (inertial, P/gammadot^2) below phi_c and the rows of either St above
+    it (quasistatic, P), all with gammadot_hat <= --hard-rate (1e-3: hard particles), against |phi - phi_c| at the
+    phi_c of route (b) (--divergence-phi-c X: at X), leaving out rows closer to phi_c than twice its error, and at
+    that phi_c -+ its error (the exponent moves with phi_c). No model decides which rows enter. Beside them, the
+    same slopes over the points the refit model classifies in each regime with that term carrying >= --purity
+    (0.9) of P ("model-classified": they move with each refit and are no route to phi_c any more);
  4. phi_c by the paper's routes: (a) the plateau: the lowest phi from which on sigma_xy at the smallest
     --plateau-rates (3) rates of each series scales with gammadot_hat with a slope below --plateau-slope (0.5),
-    phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence: the three sets of 3. fitted
-    together with a common free phi_c; (c) xi, when present: the largest jump of log xi between neighbouring phi within one
-    hard (gammadot_hat <= --hard-rate) series of one eta_hat and St, the series with the largest jump chosen;
+    phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence: the three fixed-St sets of
+    3. fitted together with one free phi_c, which lies in the gap where a fixed-St series' scaled pressure jumps
+    the most (there the rate-independent pressure appears; the gap of least chi^2 is not used, since a free phi_c
+    beside a diverging row absorbs its residual); the model-classified sets' joint fit is reported beside it;
+    (c) xi, when present: the largest jump of log xi between neighbouring phi within one hard
+    (gammadot_hat <= --hard-rate) series of one eta_hat and St, the series with the largest jump chosen;
  5. the shear-rate exponent of sigma_xy in each regime: one common log-log slope over that regime's points, one
     intercept per (phi, eta_hat) series, beside the exponents the paper names (1, 2, 0, 1/2, 1).
 
@@ -365,77 +366,148 @@ def divergence_exponents(sets, phi_c, min_points):
     return out
 
 
-FIXED_ST_SETS = {"viscous": (0.1, "P/(eta_hat gammadot_hat)", "beta_f_hard"),
-                 "inertial": (10.0, "P/gammadot_hat^2", "beta_c_hard")}
-
-
-def fixed_st_divergence(data, phi_c, phi_c_err, hard_rate, min_points):
-    """The Fig. 7 slopes at fixed St (see FIXED_ST_SETS): log-log slope of the scaled pressure against phi_c - phi
-    over the hard (gammadot_hat <= hard_rate) rows at that St, at phi_c and at phi_c -+ phi_c_err. Rows closer to
-    phi_c than 2 phi_c_err are left out: their distance from phi_c, the abscissa, is not known to a factor 2."""
-    st = data.rate / data.eta
-    margin = 2.0 * phi_c_err if phi_c_err and math.isfinite(phi_c_err) else 0.0
-    out = {}
-    for name, (st0, label, parameter) in FIXED_ST_SETS.items():
-        scaled = data.P / (data.eta * data.rate) if name == "viscous" else data.P / data.rate ** 2
-        rows = data.P_rows & (np.abs(st / st0 - 1.0) < 0.01) & (data.rate <= hard_rate) & (data.phi < phi_c - margin)
-        entry = {"St": st0, "scaled_pressure": label, "against": "phi_c - phi", "estimates": parameter,
-                 "phi_c": phi_c, "phi_c_margin": margin, "points": int(np.count_nonzero(rows)),
-                 "phi_values": len(np.unique(data.phi[rows]))}
-        if entry["points"] < max(3, min_points - 1) or entry["phi_values"] < 2:
-            entry["status"] = (f"not fitted: {entry['points']} hard point(s) at St = {st0:g} at "
-                               f"{entry['phi_values']} phi below phi_c (need >= {max(3, min_points - 1)} at >= 2 phi)")
-            out[name] = entry
-            continue
-        x, y, rel = data.phi[rows], scaled[rows], data.P_rel[rows]
-        b, sb, a, sa, red = weighted_line(np.log(phi_c - x), np.log(y), rel)
-        entry.update({"status": "fitted", "exponent": b, "stderr": sb, "prefactor": math.exp(a),
-                      "prefactor_stderr": math.exp(a) * sa, "chi2_reduced": red, "phi_range": [float(x.min()),
-                                                                                             float(x.max())]})
-        if margin > 0:
-            entry["exponent_at_phi_c_minus_err"] = weighted_line(np.log(phi_c - phi_c_err - x), np.log(y), rel)[0]
-            entry["exponent_at_phi_c_plus_err"] = weighted_line(np.log(phi_c + phi_c_err - x), np.log(y), rel)[0]
-        out[name] = entry
-    return out
-
-
-def phi_c_from_divergence(sets, phi_c0, min_points):
-    """Route (b): the sets of Fig. 7 fitted together, log y = log A_s + beta_s log|phi - phi_c|, phi_c shared."""
-    used = {n: s for n, s in sets.items() if s[0].size >= max(3, min_points - 1) and len(np.unique(s[0])) >= 2}
-    if len(used) < 2 or not any(DIVERGENCE_SETS[n][2] == "below" for n in used):
-        return {"status": f"not fitted: {len(used)} usable set(s) of Fig. 7 (need 2, one below phi_c)"}
-    below = [s[0].max() for n, s in used.items() if DIVERGENCE_SETS[n][2] == "below"]
-    above = [s[0].min() for n, s in used.items() if DIVERGENCE_SETS[n][2] == "above"]
-    lo = max(below) + 1e-6
-    hi = (min(above) - 1e-6) if above else lo + 0.1
-    if not lo < hi:
-        return {"status": f"not fitted: the sets overlap in phi ({max(below)} >= {min(above)})"}
+def joint_divergence(used, sides, bounds, phi_c0):
+    """The sets of Fig. 7 fitted together, log y = log A_s + beta_s log|phi - phi_c|, phi_c shared and bounded by
+    bounds; used maps a set name to (phi, y, rel), sides a name to "below" or "above"."""
     names = list(used)
+    lo, hi = bounds
+
+    def distance(x, n, phi):
+        return (x - phi) if sides[n] == "below" else (phi - x)
 
     def resid(x):
-        out = []
-        for k, n in enumerate(names):
-            phi, y, rel = used[n]
-            d = (x[0] - phi) if DIVERGENCE_SETS[n][2] == "below" else (phi - x[0])
-            out.append((x[1 + 2 * k] + x[2 + 2 * k] * np.log(d) - np.log(y)) / rel)
-        return np.concatenate(out)
+        return np.concatenate([(x[1 + 2 * k] + x[2 + 2 * k] * np.log(distance(x[0], n, used[n][0])) - np.log(used[n][1]))
+                               / used[n][2] for k, n in enumerate(names)])
 
     x0 = [min(max(phi_c0, lo + 1e-4 * (hi - lo)), hi - 1e-4 * (hi - lo))]
     for n in names:  # a line at the start phi_c for each set
         phi, y, rel = used[n]
-        d = (x0[0] - phi) if DIVERGENCE_SETS[n][2] == "below" else (phi - x0[0])
-        b, _, a, _, _ = weighted_line(np.log(d), np.log(y), rel)
+        b, _, a, _, _ = weighted_line(np.log(distance(x0[0], n, phi)), np.log(y), rel)
         x0 += [a, b]
-    bounds = ([lo] + [-np.inf] * (2 * len(names)), [hi] + [np.inf] * (2 * len(names)))
-    res = least_squares(resid, x0, bounds=bounds, x_scale="jac")
-    cov, _, red, _ = covariance(res, res.fun.size - res.x.size)
+    res = least_squares(resid, x0, bounds=([lo] + [-np.inf] * (2 * len(names)), [hi] + [np.inf] * (2 * len(names))),
+                        x_scale="jac")
+    cov, chi2, red, _ = covariance(res, res.fun.size - res.x.size)
     entry = {"status": "fitted", "value": float(res.x[0]), "stderr": math.sqrt(max(cov[0, 0], 0.0)),
-             "sets": names, "bounds": [lo, hi], "chi2_reduced": red,
+             "sets": names, "bounds": [lo, hi], "chi2": chi2, "chi2_reduced": red,
+             "points": {n: int(used[n][0].size) for n in names},
              "exponents": {n: float(res.x[2 + 2 * k]) for k, n in enumerate(names)},
              "exponent_stderr": {n: math.sqrt(max(cov[2 + 2 * k, 2 + 2 * k], 0.0)) for k, n in enumerate(names)}}
     if min(res.x[0] - lo, hi - res.x[0]) < 1e-3 * (hi - lo):
         entry["note"] = "at the edge of the allowed range: the error is a lower bound"
     return entry
+
+
+def usable_sets(sets, min_points):
+    return {n: s for n, s in sets.items() if s[0].size >= max(3, min_points - 1) and len(np.unique(s[0])) >= 2}
+
+
+def phi_c_from_model_classes(sets, phi_c0, min_points):
+    """The model-classified sets of divergence_sets fitted together (the purity rule picks their points, so this
+    route moves with the refit model; route (b) below does not)."""
+    used = usable_sets(sets, min_points)
+    sides = {n: DIVERGENCE_SETS[n][2] for n in used}
+    if len(used) < 2 or "below" not in sides.values():
+        return {"status": f"not fitted: {len(used)} usable set(s) of Fig. 7 (need 2, one below phi_c)"}
+    below = [s[0].max() for n, s in used.items() if sides[n] == "below"]
+    above = [s[0].min() for n, s in used.items() if sides[n] == "above"]
+    lo = max(below) + 1e-6
+    hi = (min(above) - 1e-6) if above else lo + 0.1
+    if not lo < hi:
+        return {"status": f"not fitted: the sets overlap in phi ({max(below)} >= {min(above)})"}
+    return joint_divergence(used, sides, (lo, hi), phi_c0)
+
+
+FIXED_ST_SETS = {  # name -> (St of its rows, None: both; scaled pressure; side of phi_c; parameter it estimates)
+    "viscous": (0.1, "P/(eta_hat gammadot_hat)", "below", "beta_f_hard"),
+    "inertial": (10.0, "P/gammadot_hat^2", "below", "beta_c_hard"),
+    "quasistatic": (None, "P", "above", "beta_qs"),
+}
+
+
+def fixed_st_rows(data, hard_rate):
+    """Per set of FIXED_ST_SETS: the hard (gammadot_hat <= hard_rate) rows at its St, and the scaled pressure."""
+    st = data.rate / data.eta
+    at = {s0: np.abs(st / s0 - 1.0) < 0.01 for s0 in (0.1, 10.0)}
+    scaled = {"viscous": data.P / (data.eta * data.rate), "inertial": data.P / data.rate ** 2, "quasistatic": data.P}
+    out = {}
+    for name, (st0, _, _, _) in FIXED_ST_SETS.items():
+        rows = data.P_rows & (data.rate <= hard_rate) & (at[st0] if st0 else (at[0.1] | at[10.0]))
+        with np.errstate(invalid="ignore"):
+            out[name] = (rows & np.isfinite(scaled[name]) & (scaled[name] > 0), scaled[name])
+    return out
+
+
+def fixed_st_jump(data, rows):
+    """The gap between neighbouring volume fractions where a fixed-St series' scaled pressure jumps the most (its
+    geometric mean per phi): there the rate-independent (quasistatic) pressure appears, at one shear rate. Returns
+    (lo, hi, ratio, set name) or None."""
+    best = None
+    for name in ("viscous", "inertial"):
+        mask, y = rows[name]
+        phis = np.unique(data.phi[mask])
+        means = [np.mean(np.log(y[mask & (data.phi == p)])) for p in phis]
+        for k in range(len(phis) - 1):
+            ratio = math.exp(means[k + 1] - means[k])
+            if best is None or ratio > best[2]:
+                best = (float(phis[k]), float(phis[k + 1]), ratio, name)
+    return best
+
+
+def phi_c_from_fixed_st(data, hard_rate, min_points, phi_c0):
+    """Route (b), the paper's Fig. 7: the hard rows at St = 0.1 (viscous, below phi_c), St = 10 (inertial, below)
+    and at either St above phi_c (quasistatic) fitted together as power laws of |phi - phi_c| with one phi_c, no
+    model deciding which rows enter. Which side a row is on is taken from the data: phi_c lies in the gap where a
+    series' scaled pressure jumps the most (fixed_st_jump). The least chi^2 over all gaps is not used: a free phi_c
+    next to a row on the diverging side absorbs that row's residual, so the gap just above phi_c always wins."""
+    rows = fixed_st_rows(data, hard_rate)
+    jump = fixed_st_jump(data, rows)
+    if jump is None:
+        return {"status": "not fitted: no fixed-St series (St = 0.1 or 10, hard) has rows at >= 2 phi"}
+    lo, hi, ratio, series = jump
+    sets = {}
+    for name, (mask, y) in rows.items():
+        m = mask & ((data.phi <= lo) if FIXED_ST_SETS[name][2] == "below" else (data.phi >= hi))
+        sets[name] = (data.phi[m], y[m], data.P_rel[m])
+    used = usable_sets(sets, min_points)
+    sides = {n: FIXED_ST_SETS[n][2] for n in used}
+    if len(used) < 2 or "below" not in sides.values():
+        return {"status": f"not fitted: {len(used)} usable fixed-St set(s) with phi_c in ({lo:g}, {hi:g}) (need 2, "
+                          f"one below phi_c, each >= {max(3, min_points - 1)} hard rows at >= 2 phi)"}
+    eps = 1e-6 * (hi - lo)
+    entry = joint_divergence(used, sides, (lo + eps, hi - eps), phi_c0)
+    entry.update({"gap": [lo, hi], "gap_from": {"set": series, "St": FIXED_ST_SETS[series][0], "jump_ratio": ratio}})
+    return entry
+
+
+def fixed_st_divergence(data, phi_c, phi_c_err, hard_rate, min_points):
+    """The Fig. 7 slopes at fixed St (see FIXED_ST_SETS): log-log slope of the scaled pressure against |phi - phi_c|
+    over each set's hard rows on its side of phi_c, at phi_c and at phi_c -+ phi_c_err. Rows closer to phi_c than
+    2 phi_c_err are left out: their distance from phi_c, the abscissa, is not known to a factor 2."""
+    margin = 2.0 * phi_c_err if phi_c_err and math.isfinite(phi_c_err) else 0.0
+    out = {}
+    for name, (mask, scaled) in fixed_st_rows(data, hard_rate).items():
+        st0, label, side, parameter = FIXED_ST_SETS[name]
+        sign = 1.0 if side == "below" else -1.0  # distance = sign (phi_c - phi)
+        rows = mask & (sign * (phi_c - data.phi) > margin)
+        where = f"St = {st0:g}" if st0 else "St = 0.1 and 10"
+        entry = {"St": st0, "scaled_pressure": label, "against": "phi_c - phi" if side == "below" else "phi - phi_c",
+                 "estimates": parameter, "phi_c": phi_c, "phi_c_margin": margin, "points": int(np.count_nonzero(rows)),
+                 "phi_values": len(np.unique(data.phi[rows]))}
+        if entry["points"] < max(3, min_points - 1) or entry["phi_values"] < 2:
+            entry["status"] = (f"not fitted: {entry['points']} hard point(s) at {where} at {entry['phi_values']} phi "
+                               f"{side} phi_c (need >= {max(3, min_points - 1)} at >= 2 phi)")
+            out[name] = entry
+            continue
+        x, y, rel = data.phi[rows], scaled[rows], data.P_rel[rows]
+        b, sb, a, sa, red = weighted_line(np.log(sign * (phi_c - x)), np.log(y), rel)
+        entry.update({"status": "fitted", "exponent": b, "stderr": sb, "prefactor": math.exp(a),
+                      "prefactor_stderr": math.exp(a) * sa, "chi2_reduced": red,
+                      "phi_range": [float(x.min()), float(x.max())]})
+        if margin > 0:
+            for key, shift in (("exponent_at_phi_c_minus_err", -phi_c_err), ("exponent_at_phi_c_plus_err", phi_c_err)):
+                entry[key] = weighted_line(np.log(sign * (phi_c + shift - x)), np.log(y), rel)[0]
+        out[name] = entry
+    return out
 
 
 def series_keys(table, rows):
@@ -593,7 +665,7 @@ def derived_rows(result):
     """Exponents and phi_c routes: quantity, reference value, value, stderr, status."""
     rows = []
     for name, e in result["divergence"].items():
-        rows.append((f"divergence exponent, {name} ({e['scaled_pressure']} vs {e['against']})",
+        rows.append((f"divergence exponent, {name}, model-classified points ({e['scaled_pressure']} vs {e['against']})",
                      rm.TABLE1[e["estimates"]], e.get("exponent"), e.get("stderr"), e["status"]))
     for name, e in result["divergence_fixed_st"].items():
         status = e["status"]
@@ -603,14 +675,24 @@ def derived_rows(result):
                        f"{e['exponent_at_phi_c_plus_err']:.3g} at phi_c -/+ its error")
         elif status == "fitted":
             status += f" at phi_c = {e['phi_c']:.4g}, {e['points']} points at {e['phi_values']} phi"
-        rows.append((f"divergence exponent at St = {e['St']:g}, {name} ({e['scaled_pressure']} vs {e['against']})",
+        where = f"St = {e['St']:g}" if e["St"] else "St = 0.1 and 10"
+        rows.append((f"divergence exponent at {where}, {name} ({e['scaled_pressure']} vs {e['against']})",
                      rm.TABLE1[e["estimates"]], e.get("exponent"), e.get("stderr"), status))
     for name, e in result["rate_exponents"].items():
         rows.append((f"shear-rate exponent of sigma_xy, {name}", e["expected"], e.get("exponent"), e.get("stderr"),
                      e["status"]))
     for name, e in result["phi_c_routes"].items():
+        status = e["status"]
+        if status == "fitted" and "exponents" in e:
+            status += (f" jointly with the exponents " + ", ".join(
+                f"{n} {e['exponents'][n]:.3g} ± {e['exponent_stderr'][n]:.2g} ({e['points'][n]} points)"
+                for n in e["sets"]) + f"; reduced chi² {e['chi2_reduced']:.3g}")
+            if "gap_from" in e:
+                g = e["gap_from"]
+                status += (f"; phi_c in ({e['gap'][0]:g}, {e['gap'][1]:g}), where the scaled pressure at St = "
+                           f"{g['St']:g} jumps x{g['jump_ratio']:.3g}")
         rows.append((f"phi_c from {name.replace('_', ' ')}", rm.TABLE1["phi_c"], e.get("value"), e.get("stderr"),
-                     e["status"]))
+                     status))
     return rows
 
 
@@ -688,7 +770,8 @@ def run(args):
     routes = {"model_fit": ({"status": "fitted", "value": params["phi_c"], "stderr": pf["stderr"].get("phi_c")}
                             if "phi_c" in pf["free"] else {"status": "not fitted (no free hard or QS term)"}),
               "plateau": phi_c_from_plateau(used, sigma, srows, srel, args.plateau_rates, args.plateau_slope),
-              "pressure_divergence": phi_c_from_divergence(sets, params["phi_c"], args.min_points),
+              "pressure_divergence": phi_c_from_fixed_st(data, args.hard_rate, args.min_points, params["phi_c"]),
+              "pressure_divergence_model_classes": phi_c_from_model_classes(sets, params["phi_c"], args.min_points),
               "xi": phi_c_from_xi(used, args.hard_rate) if rm.has_values(used, "xi") else {"status": "not fitted: no xi column"}}
     route_b = routes["pressure_divergence"]
     phi_c, phi_c_err = ((route_b["value"], route_b["stderr"]) if route_b["status"] == "fitted"

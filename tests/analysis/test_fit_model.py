@@ -8,14 +8,16 @@
   1. recovery: 546 state points (13 phi x 3 eta_hat x 14 rates) from parameters unlike Table 1, 2% multiplicative
      noise: every pressure parameter, phi_c and mu(K) parameter within 3 sigma (covariance) of the truth, the
      bootstrap error within a factor 3 of the covariance one, Table 1 itself rejected by the same 3-sigma check;
-     phi_c by the plateau, the pressure divergence and xi within 3 sigma; the divergence exponents within
+     phi_c by the plateau, the pressure divergence over the model-classified sets and xi within 3 sigma; the divergence exponents within
      max(3 sigma, 0.05) of the true betas; the rate exponents of the viscous, inertial and quasistatic regimes near
      1, 2 and 0; model_fit.json read back by `rheodem model --params` gives the refit model;
   2. phi_c in another gap (0.575, between 0.57 and 0.58 while Table 1 starts in (0.58, 0.59)): found within 3 sigma;
   3. unsteady rows (steady_realisations = 0, pressures x 10) are left out and counted: same fit as without them;
-  4. the fixed-St divergence slopes (Fig. 7) on pure power laws recovered within 3 sigma; the soft decoys and the
-     rows above phi_c left out (and, with the hard-rate cut lifted, the decoys spoil the slope); phi_c from xi
-     taken from the hard series' jump, not the soft decoys' larger one;
+  4. the fixed-St divergence slopes (Fig. 7) on pure power laws (quasistatic above phi_c) recovered within 3 sigma;
+     the soft decoys and the rows on the other side of phi_c left out (and, with the hard-rate cut lifted, the
+     decoys spoil the slope); phi_c from the pressure divergence (route b: the gap from the jump of the scaled
+     pressure, one joint fit) within 3 sigma with the three exponents; phi_c from xi taken from the hard series'
+     jump, not the soft decoys' larger one;
   5. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
      and still exits 0 with a readable model_fit.json;
   6. malformed tables (missing column, text in a number column, extra field, empty file, repeated column, only
@@ -125,7 +127,8 @@ def case_recovery():
     out = os.path.join(WORK, "recovery_fit")
     # The synthetic grid's inertial points that are >= 90% hard contact all lie above gammadot_hat = 1e-3 (at St = 10,
     # alpha_f/(alpha_c St) = 17% of P is fluid), so the default hard-rate cut of the divergence sets is lifted here:
-    # this case checks the purity rule and the pressure-divergence route; case_fixed_st checks the cut.
+    # this case checks the purity rule and the route through its model-classified sets; case_fixed_st checks the cut
+    # and the fixed-St route (b), whose power laws the blended model only approximates at fixed St.
     r = fit(table, out, "--hard-rate", "1")
     if not check_ok(r, "recovery"):
         return
@@ -137,7 +140,7 @@ def case_recovery():
     if rejected < 10:
         fail(f"recovery: only {rejected} Table 1 values rejected by the 3-sigma check; it does not discriminate")
     routes = doc["phi_c_routes"]
-    for route in ("plateau", "pressure_divergence", "xi"):
+    for route in ("plateau", "pressure_divergence_model_classes", "xi"):
         e = routes[route]
         if e["status"] != "fitted" or not within(e["value"], TRUE["phi_c"], e["stderr"]):
             fail(f"recovery: phi_c from {route}: {e}")
@@ -280,11 +283,13 @@ def case_fixed_st():
     header = next(csv.reader(open(os.path.join(WORK, "recovery_flow_curve.csv"), newline="")))
     rng = np.random.default_rng(7)
     phi_c, laws = 0.585, {"viscous": (0.05, -2.2, 2.15e-3, 2.15e-4), "inertial": (0.02, -1.8, 5e-5, 5e-4)}
+    alpha_qs, beta_qs = 0.3, 0.7  # above phi_c both St sets are quasistatic: P = alpha_qs (phi - phi_c)^beta_qs
     rows = []
     for name, (a, beta, eta, rate) in laws.items():
         for phi in (0.48, 0.50, 0.52, 0.54, 0.56, 0.57, 0.58, 0.60, 0.62):
             scale = eta * rate if name == "viscous" else rate ** 2
-            p = a * scale * abs(phi_c - phi) ** beta * (1 + NOISE * rng.standard_normal())
+            p = (a * scale * (phi_c - phi) ** beta if phi < phi_c else alpha_qs * (phi - phi_c) ** beta_qs)
+            p *= 1 + NOISE * rng.standard_normal()
             xi = (1.2 if phi < phi_c else 8.0) if name == "inertial" else ""  # the jump of xi at phi_c
             rows.append((phi, rate, eta, p, xi))
             if name == "inertial" and phi < phi_c:  # the soft decoy at the same St, with a larger jump of xi
@@ -298,6 +303,7 @@ def case_fixed_st():
             w.writerow({**{c: "" for c in header}, "run": f"r{k}", "phi": phi, "gammadot_hat": rate, "eta_hat": eta,
                         "St": rate / eta, "N": 2000, "realisations": 3, "steady_realisations": 3, "pressure": p,
                         "pressure_err": NOISE * p, "xi": xi, "xi_err": 0.05 * xi if xi else ""})
+    truth = dict({name: beta for name, (_, beta, _, _) in laws.items()}, quasistatic=beta_qs)
     for extra, must_recover in ((["--hard-rate", "1e-3"], True), (["--hard-rate", "0.1"], False)):
         out = os.path.join(WORK, "fixed_st_fit" + extra[1])
         if not check_ok(fit(path, out, "--divergence-phi-c", str(phi_c), *extra, bootstrap=0), "fixed St"):
@@ -307,13 +313,26 @@ def case_fixed_st():
         route_xi = full["phi_c_routes"]["xi"]
         if must_recover and route_xi.get("bracket") != [0.58, 0.6]:
             fail(f"fixed St: phi_c from xi should come from the hard series' jump (0.58, 0.60): {route_xi}")
-        for name, (_, beta, _, _) in laws.items():
+        for name, beta in truth.items():
             e = doc[name]
-            ok = e["status"] == "fitted" and within(e["exponent"], beta, e["stderr"]) and e["points"] == 7
+            ok = (e["status"] == "fitted" and within(e["exponent"], beta, e["stderr"])
+                  and e["points"] == (4 if name == "quasistatic" else 7))
             if must_recover and not ok:
                 fail(f"fixed St {extra}: {name} slope {e.get('exponent')} ± {e.get('stderr')}, true {beta}: {e}")
             if not must_recover and name == "inertial" and ok:
                 fail(f"fixed St {extra}: the soft decoys entered but the inertial slope still fits: {e}")
+        route_b = full["phi_c_routes"]["pressure_divergence"]
+        if must_recover:
+            # Route (b) needs no model and no given phi_c: the gap from the jump of the scaled pressure, phi_c and
+            # the three exponents from one joint fit.
+            if (route_b["status"] != "fitted" or route_b.get("gap") != [0.58, 0.6]
+                    or not within(route_b["value"], phi_c, route_b["stderr"])):
+                fail(f"fixed St: phi_c from the pressure divergence: {route_b}")
+            else:
+                for name, beta in truth.items():
+                    if not within(route_b["exponents"][name], beta, route_b["exponent_stderr"][name]):
+                        fail(f"fixed St: joint fit's {name} exponent {route_b['exponents'][name]} ± "
+                             f"{route_b['exponent_stderr'][name]}, true {beta}")
 
 
 def case_malformed():
