@@ -391,6 +391,7 @@ def joint_divergence(used, sides, bounds, phi_c0):
              "sets": names, "bounds": [lo, hi], "chi2": chi2, "chi2_reduced": red,
              "points": {n: int(used[n][0].size) for n in names},
              "exponents": {n: float(res.x[2 + 2 * k]) for k, n in enumerate(names)},
+             "prefactors": {n: float(math.exp(res.x[1 + 2 * k])) for k, n in enumerate(names)},
              "exponent_stderr": {n: math.sqrt(max(cov[2 + 2 * k, 2 + 2 * k], 0.0)) for k, n in enumerate(names)}}
     if min(res.x[0] - lo, hi - res.x[0]) < 1e-3 * (hi - lo):
         entry["note"] = "at the edge of the allowed range: the error is a lower bound"

@@ -460,8 +460,18 @@ def fig6(ctx, out):
 
 
 # ----------------------------------------------------------------------------------------------- figure 7
+def divergence_fit(fit_doc):
+    """The fit's pressure-divergence route (b), the joint fixed-St power laws, when it is fitted; else None."""
+    route = ((fit_doc or {}).get("phi_c_routes") or {}).get("pressure_divergence") or {}
+    return route if route.get("status") == "fitted" and route.get("prefactors") else None
+
+
 def fig7(ctx, out):
+    """Data against |phi - phi_c| at the pressure-divergence route's phi_c (the fixed-St joint fit, drawn dotted)
+    when the fit has it, else at the model's; each model line against the distance from its own phi_c."""
     t = ctx.t
+    joint = getattr(ctx, "divergence_fit", None)
+    phi_c = joint["value"] if joint else ctx.phi_c
     if not rm.has_values(t, "pressure"):
         return None, "no pressure column with values"
     P, Pe = values(t, "pressure")
@@ -470,9 +480,9 @@ def fig7(ctx, out):
     for st0, scale, label, marker in ((0.1, t["eta_hat"] * t["gammadot_hat"], r"$\hat P/(\hat\eta_f\hat{\dot\gamma})$,"
                                        " St = 0.1", "o"),
                                       (10.0, t["gammadot_hat"] ** 2, r"$\hat P/\hat{\dot\gamma}^2$, St = 10", "s")):
-        sel = st_window(t, st0, ctx.args.st_window) & (t["phi"] < ctx.phi_c) & np.isfinite(P) & \
+        sel = st_window(t, st0, ctx.args.st_window) & (t["phi"] < phi_c) & np.isfinite(P) & \
             (t["gammadot_hat"] <= SLOW_RATE)
-        d = ctx.phi_c - t["phi"][sel]
+        d = phi_c - t["phi"][sel]
         errorbar(a, d, P[sel] / scale[sel], Pe[sel] / scale[sel], marker=marker, color="k", mfc="none", label=label)
         drawn.append(f"St={fmt(st0)}: {np.count_nonzero(sel)}")
         if np.any(sel):
@@ -482,10 +492,15 @@ def fig7(ctx, out):
                 y = (hard["hard_contact"] + hard["hard_fluid"]) / (st0 if st0 < 1 else st0 ** 2)
                 a.plot(dd, y, style, color="tab:blue" if st0 < 1 else "tab:red", lw=1,
                        label=f"{name}, St = {fmt(st0)}")
-    a.set(xscale="log", yscale="log", xlabel=rf"$\phi_c - \phi$ ($\phi_c$ = {fmt(ctx.phi_c)})",
+            set_name = "viscous" if st0 < 1 else "inertial"
+            if joint and set_name in joint["exponents"]:
+                A, beta = joint["prefactors"][set_name], joint["exponents"][set_name]
+                a.plot(dd, A * dd ** beta, ":", color="k", lw=1.2,
+                       label=f"fixed-St fit, St = {fmt(st0)}: slope {beta:.2f}")
+    a.set(xscale="log", yscale="log", xlabel=rf"$\phi_c - \phi$ ($\phi_c$ = {fmt(phi_c)})",
           ylabel="scaled pressure", title="(a) φ < φ_c")
-    qs = quasistatic_rows(ctx, P)
-    d = t["phi"][qs] - ctx.phi_c
+    qs = quasistatic_rows(ctx, P, phi_c)
+    d = t["phi"][qs] - phi_c
     errorbar(b, d, P[qs], Pe[qs], marker="D", color="k", mfc="none", label="smallest rate of each series")
     drawn.append(f"quasistatic: {np.count_nonzero(qs)}")
     if np.any(qs):
@@ -493,6 +508,9 @@ def fig7(ctx, out):
         for name, p, style in ctx.models():
             b.plot(dd, p["alpha_qs"] * dd ** p["beta_qs"], style, color="tab:green", lw=1,
                    label=f"{name}: {fmt(p['alpha_qs'])} Δφ^{fmt(p['beta_qs'])}")
+        if joint and "quasistatic" in joint["exponents"]:
+            A, beta = joint["prefactors"]["quasistatic"], joint["exponents"]["quasistatic"]
+            b.plot(dd, A * dd ** beta, ":", color="k", lw=1.2, label=f"fixed-St fit: slope {beta:.2f}")
     b.set(xscale="log", yscale="log", xlabel=r"$\phi - \phi_c$", ylabel=r"$\hat P$", title="(b) φ > φ_c")
     for ax in (a, b):
         ax.grid(alpha=0.3, which="both", lw=0.4)
@@ -501,11 +519,11 @@ def fig7(ctx, out):
     return ", ".join(drawn), None
 
 
-def quasistatic_rows(ctx, P):
+def quasistatic_rows(ctx, P, phi_c):
     """Above phi_c, the smallest rate of each (phi, eta_hat) series."""
     t = ctx.t
     keep = np.zeros(t["_rows"], dtype=bool)
-    above = (t["phi"] > ctx.phi_c) & np.isfinite(P)
+    above = (t["phi"] > phi_c) & np.isfinite(P)
     for phi in np.unique(t["phi"][above]):
         for eta in np.unique(t["eta_hat"][above & (t["phi"] == phi)]):
             s = np.flatnonzero(above & (t["phi"] == phi) & (t["eta_hat"] == eta))
@@ -686,7 +704,7 @@ def load(args):
     t = rm.subset(table, steady)
     if t["_rows"] == 0:
         raise rm.InputError(f"{args.table}: every row is unsteady (steady_realisations == 0)")
-    fit = rm.read_params_json(args.fit)[0] if args.fit else None
+    fit, fit_doc = rm.read_params_json(args.fit) if args.fit else (None, None)
     records = []
     if args.analysis_dir:
         if not os.path.isdir(args.analysis_dir):
@@ -694,6 +712,7 @@ def load(args):
         records = analysis_records(args.analysis_dir)
     ctx = Context(t, fit, micro_table(t, records), args)
     ctx.records = records
+    ctx.divergence_fit = divergence_fit(fit_doc)
     return ctx, int(np.count_nonzero(~steady)), len(records)
 
 
