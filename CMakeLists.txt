@@ -46,6 +46,9 @@ add_library(rheodem_core STATIC
 target_include_directories(rheodem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem_core PRIVATE rheodem_warnings)
 add_library(rheodem::core ALIAS rheodem_core)
+# The pair kernel's batched geometry loop (#pragma omp simd; no OpenMP runtime) vectorises its square roots only
+# without errno: sqrt of a squared distance never sets it, and no result changes.
+set_source_files_properties(src/core/PairForces.cpp PROPERTIES COMPILE_OPTIONS "-fopenmp-simd;-fno-math-errno")
 
 # METIS: Debian's libmetis-dev ships no CMake config or .pc file, only the header and the library.
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)

@@ -92,21 +92,43 @@ inline bool lubrication_torques(const LubricationParams& p) {
   return p.surface_velocity;
 }
 
+/// The pieces of Eq. 1 that depend on the geometry alone, split out so that the pair kernel can evaluate them for a
+/// batch of pairs in one vectorised loop (the log apart): the clamped gap, the normal coefficient 3π η d_ij² / 2h and
+/// the tangential prefactor (4π η d_ij / 5)(1 + d_ij/(d_i+d_j) + ((d_i−d_j)/(d_i+d_j))²), to be multiplied by
+/// ln(d_ij / h).
+inline double lubrication_gap(double h, double d_ij, const LubricationParams& p) {
+  return std::max(h, p.h_inner * d_ij);
+}
+inline double normal_lubrication_coefficient(double d_ij, double h_clamped, const LubricationParams& p) {
+  return 1.5 * std::numbers::pi * p.eta * d_ij * d_ij / h_clamped;
+}
+inline double tangential_lubrication_prefactor(double ri, double rj, double d_ij, const LubricationParams& p) {
+  const double sum_d = 2.0 * (ri + rj);
+  const double diff = 2.0 * (ri - rj) / sum_d;
+  const double shape = 1.0 + d_ij / sum_d + diff * diff;
+  return 0.8 * std::numbers::pi * p.eta * d_ij * shape;
+}
+
+/// Eq. 1 from its coefficients (normal, and tangential including the log).
+template <bool Tangential>
+inline LubricationForce lubrication_force_from(const PairGeometry& g, const Vec3& v_ij, const Vec3& v_surface,
+                                               double normal_coeff, double tangential_coeff,
+                                               const LubricationParams& p) {
+  LubricationForce l;
+  l.normal = (-normal_coeff * dot(v_ij, g.n)) * g.n;
+  if constexpr (Tangential)
+    l.tangential = -tangential_coeff * tangential_part(p.surface_velocity ? v_surface : v_ij, g.n);
+  return l;
+}
+
 template <bool Tangential>
 inline LubricationForce lubrication_force(const PairGeometry& g, const Vec3& v_ij, const Vec3& v_surface,
                                           const LubricationParams& p) {
-  LubricationForce l;
-  const double h = std::max(g.h, p.h_inner * g.d_ij);
-  const double normal_coeff = 1.5 * std::numbers::pi * p.eta * g.d_ij * g.d_ij / h;
-  l.normal = (-normal_coeff * dot(v_ij, g.n)) * g.n;
-  if constexpr (Tangential) {
-    const double sum_d = 2.0 * (g.ri + g.rj);
-    const double diff = 2.0 * (g.ri - g.rj) / sum_d;
-    const double shape = 1.0 + g.d_ij / sum_d + diff * diff;
-    const double coeff = 0.8 * std::numbers::pi * p.eta * g.d_ij * shape * std::log(g.d_ij / h);
-    l.tangential = -coeff * tangential_part(p.surface_velocity ? v_surface : v_ij, g.n);
-  }
-  return l;
+  const double h = lubrication_gap(g.h, g.d_ij, p);
+  const double normal_coeff = normal_lubrication_coefficient(g.d_ij, h, p);
+  const double tangential_coeff =
+      Tangential ? tangential_lubrication_prefactor(g.ri, g.rj, g.d_ij, p) * std::log(g.d_ij / h) : 0.0;
+  return lubrication_force_from<Tangential>(g, v_ij, v_surface, normal_coeff, tangential_coeff, p);
 }
 
 /// The damping coefficient a lubricated pair adds to the resistance of each of its spheres, for the step bound of
