@@ -54,7 +54,13 @@ struct PairBatch {
   alignas(64) double rx[kBatch], ry[kBatch], rz[kBatch], dist2[kBatch], ri[kBatch], rj[kBatch];
   alignas(64) double inv_dist[kBatch], h[kBatch], d_ij[kBatch];
   alignas(64) double normal_coeff[kBatch], tangential_coeff[kBatch], log_arg[kBatch];
+  // v_i − v_j and r_i ω_i + r_j ω_j (gathered), then the surface velocity and the lubrication forces.
+  alignas(64) double vx[kBatch], vy[kBatch], vz[kBatch], wx[kBatch], wy[kBatch], wz[kBatch];
+  alignas(64) double sx[kBatch], sy[kBatch], sz[kBatch];
+  alignas(64) double lnx[kBatch], lny[kBatch], lnz[kBatch], ltx[kBatch], lty[kBatch], ltz[kBatch];
   std::uint32_t i[kBatch], j[kBatch], k[kBatch];
+  Vec3 v_ij(std::size_t c) const { return {vx[c], vy[c], vz[c]}; }
+  Vec3 v_surface(std::size_t c) const { return {sx[c], sy[c], sz[c]}; }
 };
 
 /// The running sums of the row being evaluated and of the whole sweep.
@@ -102,6 +108,47 @@ void pair_geometry(PairBatch& b, const LubricationParams& fluid) {
   }
 }
 
+/// Stage 2b: the surface velocity v_ij − (r_i ω_i + r_j ω_j) × n and both lubrication forces (Eq. 1) of every
+/// candidate, vectorised: the same expressions, component by component, as surface_velocity and
+/// lubrication_force_from (PairLaws.hpp), so the bits are those of the per-pair form.
+template <class T>
+void pair_kinematics(PairBatch& b, const LubricationParams& fluid) {
+  const std::size_t count = b.count;
+  const bool need_surface = T::friction || (T::tangential_lubrication && fluid.surface_velocity);
+  const bool surface_lubrication = fluid.surface_velocity;
+#pragma omp simd
+  for (std::size_t c = 0; c < count; ++c) {
+    const double inv = b.inv_dist[c];
+    const double nx = inv * b.rx[c], ny = inv * b.ry[c], nz = inv * b.rz[c];
+    const double vx = b.vx[c], vy = b.vy[c], vz = b.vz[c];
+    double sx = vx, sy = vy, sz = vz;
+    if (need_surface) {
+      const double wx = b.wx[c], wy = b.wy[c], wz = b.wz[c];
+      sx = vx - (wy * nz - wz * ny);
+      sy = vy - (wz * nx - wx * nz);
+      sz = vz - (wx * ny - wy * nx);
+    }
+    b.sx[c] = sx;
+    b.sy[c] = sy;
+    b.sz[c] = sz;
+    if constexpr (T::lubrication) {
+      const double an = -b.normal_coeff[c] * (vx * nx + vy * ny + vz * nz);
+      b.lnx[c] = an * nx;
+      b.lny[c] = an * ny;
+      b.lnz[c] = an * nz;
+      if constexpr (T::tangential_lubrication) {
+        const double tx = surface_lubrication ? sx : vx, ty = surface_lubrication ? sy : vy,
+                     tz = surface_lubrication ? sz : vz;
+        const double tn = tx * nx + ty * ny + tz * nz;
+        const double at = -b.tangential_coeff[c];
+        b.ltx[c] = at * (tx - tn * nx);
+        b.lty[c] = at * (ty - tn * ny);
+        b.ltz[c] = at * (tz - tn * nz);
+      }
+    }
+  }
+}
+
 /// The forces of one interacting pair, on i.
 struct PairOutcome {
   Vec3 f_contact, f_fluid, arm;  ///< arm = (−n) × F^t, so that τ_i = r_i arm, τ_j = r_j arm
@@ -142,13 +189,13 @@ template <class T>
 inline PairOutcome evaluate_pair(const KernelState& s, KernelSums& sums, const PairBatch& b, std::size_t c,
                                  const PairGeometry& g, const Vec3& v_ij) {
   const std::uint32_t i = b.i[c], j = b.j[c], k = b.k[c];
-  const bool need_surface = T::friction || (T::tangential_lubrication && s.fluid.surface_velocity);
-  const Vec3 v_surface = need_surface ? surface_velocity(g, v_ij, s.w[i], s.w[j]) : v_ij;
+  const Vec3 v_surface = b.v_surface(c);
   PairOutcome o{};
   Vec3 ft_total = contact_stage<T>(s, sums, g, v_surface, i, j, k, o.f_contact);
   if constexpr (T::lubrication) {
-    const LubricationForce l = lubrication_force_from<T::tangential_lubrication>(
-        g, v_ij, v_surface, b.normal_coeff[c], T::tangential_lubrication ? b.tangential_coeff[c] : 0.0, s.fluid);
+    LubricationForce l;
+    l.normal = {b.lnx[c], b.lny[c], b.lnz[c]};
+    if constexpr (T::tangential_lubrication) l.tangential = {b.ltx[c], b.lty[c], b.ltz[c]};
     o.f_fluid = l.normal + l.tangential;
     if constexpr (T::tangential_lubrication) {
       if (lubrication_torques(s.fluid)) ft_total += l.tangential;
@@ -211,17 +258,18 @@ inline void apply_pair(const KernelState& s, KernelSums& sums, const PairBatch& 
 template <class T>
 void process_batch(const KernelState& s, KernelSums& sums, PairBatch& b) {
   pair_geometry<T>(b, s.fluid);
+  pair_kinematics<T>(b, s.fluid);
   for (std::size_t c = 0; c < b.count; ++c) {
     const double h = b.h[c];
     if (T::lubrication ? h >= s.fluid.h_outer * b.d_ij[c] : h >= 0.0) {
       clear_entry<T>(s, b.k[c]);
       continue;
     }
-    const std::uint32_t i = b.i[c], j = b.j[c];
+    const std::uint32_t i = b.i[c];
     if (i != sums.row) switch_row<T>(s, sums, i);
     const Vec3 r_ij{b.rx[c], b.ry[c], b.rz[c]};
     const PairGeometry g{b.inv_dist[c] * r_ij, h, b.ri[c], b.rj[c], b.d_ij[c]};
-    const Vec3 v_ij = s.v[i] - s.v[j];
+    const Vec3 v_ij = b.v_ij(c);
     const PairOutcome o = evaluate_pair<T>(s, sums, b, c, g, v_ij);
     apply_pair<T>(s, sums, b, c, g, r_ij, v_ij, o);
   }
@@ -234,6 +282,7 @@ template <class T>
 inline void select_candidates(const KernelState& s, KernelSums& sums, PairBatch& b, std::uint32_t i,
                               std::uint32_t k_begin, std::uint32_t k_end) {
   const Vec3 xi = s.x[i];
+  const Vec3 vi = s.v[i];
   const double ri = s.radius[i];
   for (std::uint32_t k = k_begin; k < k_end; ++k) {
     const std::uint32_t j = s.nbr[k];
@@ -252,6 +301,16 @@ inline void select_candidates(const KernelState& s, KernelSums& sums, PairBatch&
     b.dist2[c] = dist2;
     b.ri[c] = ri;
     b.rj[c] = rj;
+    const Vec3 v_ij = vi - s.v[j];
+    b.vx[c] = v_ij.x;
+    b.vy[c] = v_ij.y;
+    b.vz[c] = v_ij.z;
+    if constexpr (T::friction || T::tangential_lubrication) {
+      const Vec3 w_sum = ri * s.w[i] + rj * s.w[j];  // as surface_velocity forms it
+      b.wx[c] = w_sum.x;
+      b.wy[c] = w_sum.y;
+      b.wz[c] = w_sum.z;
+    }
     b.i[c] = i;
     b.j[c] = j;
     b.k[c] = k;
