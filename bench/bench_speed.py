@@ -26,7 +26,7 @@ ROOT = os.path.dirname(HERE)
 
 
 def rheodem(exe, scene, sets, out):
-    cmd = [exe, "run", scene, "--out", out, "--set", "run.progress_seconds=0"]
+    cmd = [exe, "run", scene, "--out", out, "--overwrite", "--set", "run.progress_seconds=0"]
     for s in sets:
         cmd += ["--set", s]
     r = subprocess.run(cmd, capture_output=True, text=True)

@@ -13,7 +13,7 @@ eta_hat = 2.15e-3), then on that state:
     one at the smallest step: the explicit lubrication's instability grows geometrically, so the edge is sharp.
     Every trial covers the same strain from the same state, so its mean pressure against the smallest step's is
     the step's pressure error (plus the noise of one short run): the table gives the largest stable step and the
-    largest whose pressure stays within --tolerance (5%) of the smallest step's, each timed (best of --repeat,
+    largest below which every trial's pressure stays within --tolerance (1%) of the smallest step's, each timed (best of --repeat,
     alternating with rheodem's runs).
 The sigma_xy error of rheodem's automatic steps is measured by bench/pareto.py (explicit) and the implicit
 comparison in bench/README.md (<= 1% at phi = 0.50).
@@ -106,13 +106,25 @@ def largest_stable_dt(args, state, lengths, strain, eta, dt0, work, log):
     for _ in range(args.bisections if bad is not None else 0):
         dt = math.sqrt(good * bad)
         good, bad = (dt, bad) if trial(dt) else (good, dt)
+    # the same bisection for the accuracy edge: between the accurate step and the next step tried
+    for _ in range(args.bisections):
+        accurate = within_tolerance(trials, args.tolerance)
+        beyond = [d for d, *_ in trials if d > accurate]
+        if accurate is None or not beyond:
+            break
+        trial(math.sqrt(accurate * min(beyond)))
     return good, trials
 
 
 def within_tolerance(trials, tolerance):
-    """The largest stable trial step whose pressure is within tolerance of the smallest step's."""
-    ok = [dt for dt, stable_, _, ratio in trials if stable_ and ratio is not None and abs(ratio - 1) <= tolerance]
-    return max(ok) if ok else None
+    """The largest trial step below which every trial was stable with its pressure within tolerance of the
+    smallest step's (the error need not grow monotonically with dt: a lucky step beyond a bad one does not count)."""
+    best = None
+    for dt, stable_, _, ratio in sorted(trials):
+        if not stable_ or ratio is None or abs(ratio - 1) > tolerance:
+            break
+        best = dt
+    return best
 
 
 def main():
@@ -125,7 +137,7 @@ def main():
     ap.add_argument("--prep-strain", type=float, default=0.2)
     ap.add_argument("--steps", type=int, default=1000, help="steps of each timed run")
     ap.add_argument("--trial-strain", type=float, default=0.02, help="strain of each LAMMPS stability trial")
-    ap.add_argument("--tolerance", type=float, default=0.05, help="pressure tolerance of the accurate LAMMPS step")
+    ap.add_argument("--tolerance", type=float, default=0.01, help="pressure tolerance of the accurate LAMMPS step")
     ap.add_argument("--bisections", type=int, default=3)
     ap.add_argument("--dt-cap", type=float, default=0.2, help="largest LAMMPS step tried")
     ap.add_argument("--repeat", type=int, default=2)
