@@ -36,11 +36,13 @@ sys.path.insert(0, HERE)
 import bench_speed as bs  # noqa: E402
 
 
-def rheodem_step(args, state, lengths, strain, eta, integration, steps, work):
-    """One timed rheodem run from the state at the automatic dt: (seconds per step, dt, summary)."""
+def rheodem_step(args, state, lengths, strain, eta, integration, steps, work, dt=None):
+    """One timed rheodem run from the state at the automatic dt (or dt): (seconds per step, dt, summary)."""
     sets = [f"initial.file={state}", f"box.lengths=[{lengths[0]!r},{lengths[1]!r},{lengths[2]!r}]",
             f"box.strain={strain!r}", f"fluid.eta_hat={eta!r}", f"shear.gammadot_hat={args.gammadot_hat!r}",
             f"fluid.integration={integration}", f"run.steps={steps}", "run.sample_every=50"]
+    if dt is not None:
+        sets.append(f"run.dt={dt!r}")
     out = os.path.join(work, "timed")
     shutil.rmtree(out, ignore_errors=True)
     s = bs.rheodem(args.rheodem, os.path.join(HERE, "bench-base.toml"), sets, out)
@@ -63,12 +65,27 @@ def lammps_run(args, state, lengths, strain, eta, dt, steps, work):
         return json.load(f)
 
 
-def stable(result, reference_pressure):
-    """(stable, why, pressure ratio to the reference)."""
-    if result is None:
-        return False, "LAMMPS stopped with an error", None
-    p = result.get("pressure_virial_mean")
-    if p is None or not math.isfinite(p) or p <= 0:
+def rheodem_trial(args, state, lengths, strain, eta, dt, steps, work):
+    """The mean pressure of one explicit rheodem run at a given dt, None when it stopped (e.g. exit 3: unstable or
+    its energy balance off, docs/model.md §M15)."""
+    sets = [f"initial.file={state}", f"box.lengths=[{lengths[0]!r},{lengths[1]!r},{lengths[2]!r}]",
+            f"box.strain={strain!r}", f"fluid.eta_hat={eta!r}", f"shear.gammadot_hat={args.gammadot_hat!r}",
+            f"run.dt={dt!r}", f"run.steps={steps}", "run.sample_every=10"]
+    out = os.path.join(work, "trial")
+    cmd = [args.rheodem, "run", os.path.join(HERE, "bench-base.toml"), "--out", out, "--overwrite", "--set",
+           "run.progress_seconds=0"] + [a for kv in sets for a in ("--set", kv)]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        return None
+    with open(os.path.join(out, "summary.json")) as f:
+        return json.load(f)["pressure"]["mean"]
+
+
+def stable(p, reference_pressure, who="LAMMPS"):
+    """(stable, why, pressure ratio to the reference) of a trial's mean pressure p (None: the run stopped)."""
+    if p is None:
+        return False, f"{who} stopped with an error", None
+    if not math.isfinite(p) or p <= 0:
         return False, f"pressure {p}", None
     ratio = p / reference_pressure if reference_pressure else 1.0
     if not 0.5 <= ratio <= 2.0:
@@ -80,24 +97,29 @@ def trial_steps(args, dt):
     return max(200, int(round(args.trial_strain / (args.gammadot_hat * dt))))
 
 
-def largest_stable_dt(args, state, lengths, strain, eta, dt0, work, log):
-    """Doubling from dt0 until a failure, then bisection in log dt; returns (dt, trials), trials a list of
+def lammps_pressure(args, state, lengths, strain, eta, dt, work):
+    res = lammps_run(args, state, lengths, strain, eta, dt, trial_steps(args, dt), work)
+    return res.get("pressure_virial_mean") if res else None
+
+
+def largest_stable_dt(args, pressure_at, dt0, log, who="LAMMPS"):
+    """Doubling from dt0 until a failure, then bisection in log dt, for the stability edge and then the accuracy
+    edge; pressure_at(dt) is a trial's mean pressure (None: it stopped). Returns (dt, trials), trials a list of
     (dt, stable, why, pressure ratio)."""
     trials = []
-    first = lammps_run(args, state, lengths, strain, eta, dt0, trial_steps(args, dt0), work)
-    ok, why, ratio = stable(first, None)
+    first = pressure_at(dt0)
+    ok, why, ratio = stable(first, None, who)
     trials.append((dt0, ok, why, ratio))
-    log(f"    LAMMPS dt {dt0:.4g}: {'stable' if ok else 'unstable'} ({why})")
+    log(f"    {who} dt {dt0:.4g}: {'stable' if ok else 'unstable'} ({why})")
     if not ok:
         return None, trials
-    reference = first["pressure_virial_mean"]
+    reference = first
     good, bad = dt0, None
 
     def trial(dt):
-        res = lammps_run(args, state, lengths, strain, eta, dt, trial_steps(args, dt), work)
-        ok, why, ratio = stable(res, reference)
+        ok, why, ratio = stable(pressure_at(dt), reference, who)
         trials.append((dt, ok, why, ratio))
-        log(f"    LAMMPS dt {dt:.4g}: {'stable' if ok else 'unstable'} ({why})")
+        log(f"    {who} dt {dt:.4g}: {'stable' if ok else 'unstable'} ({why})")
         return ok
 
     while bad is None and good < args.dt_cap:
@@ -156,8 +178,14 @@ def main():
             dts = {}
             for integration in ("explicit", "implicit"):
                 _, dts[integration], _ = rheodem_step(args, state, lengths, strain, eta, integration, 20, work)
-            dt_stable, trials = largest_stable_dt(args, state, lengths, strain, eta, dts["explicit"], work, log)
+            dt_stable, trials = largest_stable_dt(
+                args, lambda dt: lammps_pressure(args, state, lengths, strain, eta, dt, work), dts["explicit"], log)
             dt_accurate = within_tolerance(trials, args.tolerance)
+            # rheodem's explicit scheme under the same criterion (its own energy-balance stop counts as a failure)
+            _, r_trials = largest_stable_dt(
+                args, lambda dt: rheodem_trial(args, state, lengths, strain, eta, dt, trial_steps(args, dt), work),
+                dts["explicit"], log, "rheodem")
+            dt_r_accurate = within_tolerance(r_trials, args.tolerance)
             lammps_dts = {"stable": dt_stable, "accurate": dt_accurate}
             lammps_step = {k: None for k in lammps_dts}
             for _ in range(args.repeat):
@@ -165,6 +193,11 @@ def main():
                     t, dt, s = rheodem_step(args, state, lengths, strain, eta, integration, args.steps, work)
                     if integration not in best or t < best[integration][0]:
                         best[integration] = (t, dt, s.get("time_step", {}).get("implicit_sweeps_mean"))
+                if dt_r_accurate:
+                    t, dt, _ = rheodem_step(args, state, lengths, strain, eta, "explicit", args.steps, work,
+                                            dt_r_accurate)
+                    if "explicit_trial" not in best or t < best["explicit_trial"][0]:
+                        best["explicit_trial"] = (t, dt, None)
                 for key, dt in lammps_dts.items():
                     r = lammps_run(args, state, lengths, strain, eta, dt, args.steps, work) if dt else None
                     if r is not None:
@@ -173,7 +206,7 @@ def main():
             per_strain = {k: v[0] / (args.gammadot_hat * v[1]) for k, v in best.items()}
             lammps_per_strain = {k: (lammps_step[k] / (args.gammadot_hat * lammps_dts[k]) if lammps_step[k] else None)
                                  for k in lammps_dts}
-            fastest = min(per_strain, key=per_strain.get)
+            fastest = min(("explicit", "implicit"), key=per_strain.get)
             row = {"phi": phi, "eta_hat": eta, "N": args.n, "gammadot_hat": args.gammadot_hat,
                    "rheodem": {k: {"dt": best[k][1], "seconds_per_step": best[k][0],
                                    "seconds_per_strain": per_strain[k], "implicit_sweeps_mean": best[k][2]}
@@ -183,6 +216,8 @@ def main():
                                   "ratio": (lammps_per_strain[k] / per_strain[fastest] if lammps_per_strain[k]
                                             else None)} for k in lammps_dts},
                    "trials": [{"dt": d, "stable": ok, "why": w, "pressure_ratio": q} for d, ok, w, q in trials],
+                   "rheodem_trials": [{"dt": d, "stable": ok, "why": w, "pressure_ratio": q}
+                                      for d, ok, w, q in r_trials],
                    "fastest": fastest}
             rows.append(row)
             log(f"  rheodem s/strain {per_strain}; LAMMPS dt {lammps_dts}: s/strain {lammps_per_strain}")
@@ -206,6 +241,16 @@ def main():
         print(f"| {r['phi']:.2f} | {r['eta_hat']:g} | {e['dt']:.3g} | {e['seconds_per_strain']:.3g} | "
               f"{i['dt']:.3g} | {i['seconds_per_strain']:.3g} | {acc_cells} | {cells(lm['stable'], r['trials'])} |")
     print("ratio = LAMMPS s/strain over rheodem's faster integration's (explicit or implicit).")
+    print(f"\n# the same criterion for both: the largest explicit step whose trial pressure stays within "
+          f"{args.tolerance:.0%} of the smallest step's")
+    print("| phi | eta_hat | rheodem explicit: dt | s/strain | LAMMPS: dt | s/strain | LAMMPS / rheodem |")
+    print("|---|---|---|---|---|---|---|")
+    for r in rows:
+        e, lm = r["rheodem"].get("explicit_trial"), r["lammps"]["accurate"]
+        if e and lm["dt"]:
+            print(f"| {r['phi']:.2f} | {r['eta_hat']:g} | {e['dt']:.3g} | {e['seconds_per_strain']:.3g} | "
+                  f"{lm['dt']:.3g} | {lm['seconds_per_strain']:.3g} | "
+                  f"{lm['seconds_per_strain'] / e['seconds_per_strain']:.1f} |")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
