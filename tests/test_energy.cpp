@@ -22,7 +22,8 @@ struct Pair {
   core::SimulationParams params;
   core::PairTally tally;
   Pair(const core::ParticleState& a, const core::ParticleState& b, const core::SimulationParams& p)
-      : built({a, b}, core::Box({30.0, 30.0, 30.0}, 0.0), p.fluid.enabled() ? p.fluid.h_outer : 0.0, 0.2), params(p) {}
+      : built({a, b}, core::Box({30.0, 30.0, 30.0}, 0.0), p.lubrication.enabled() ? p.lubrication.h_outer : 0.0, 0.2),
+        params(p) {}
   void evaluate() {
     auto& s = built.store;
     std::fill(s.force.begin(), s.force.end(), Vec3{});
@@ -43,8 +44,8 @@ struct Pair {
 
 core::SimulationParams lubricated(double eta, bool surface_velocity = true) {
   core::SimulationParams p;
-  p.fluid.eta = eta;
-  p.fluid.surface_velocity = surface_velocity;
+  p.lubrication.eta = eta;
+  p.lubrication.surface_velocity = surface_velocity;
   p.contact.mu_p = 0.0;
   p.dt = 0.01;
   return p;
@@ -166,25 +167,26 @@ TEST_CASE("lubrication damping bounds: a light sphere clamped between six heavy 
   // Normal lubrication only, gaps below the inner cut-off. One equal pair: both bounds are c/m_red (the pair mode).
   const double eta = 2e-3;
   core::SimulationParams p = lubricated(eta);
-  p.fluid.tangential = false;
+  p.lubrication.tangential = false;
   const Vec3 o{5, 5, 5};
   {
-    const double c = 1.5 * pi * eta * 0.5 / p.fluid.h_inner, m_red = 0.5 * core::sphere_mass(1.0);
+    const double c = 1.5 * pi * eta * 0.5 / p.lubrication.h_inner, m_red = 0.5 * core::sphere_mass(1.0);
     p.dt = 1.5 * m_red / c;
     comm::Communicator exchange(MPI_COMM_WORLD);
     core::Simulation sim(
         p, core::Box({10.0, 10.0, 10.0}, 0.0),
-        {test::particle(0, 1.0, o), test::particle(1, 1.0, o + Vec3{1.0 + 0.25 * p.fluid.h_inner, 0, 0})}, exchange);
+        {test::particle(0, 1.0, o), test::particle(1, 1.0, o + Vec3{1.0 + 0.25 * p.lubrication.h_inner, 0, 0})},
+        exchange);
     CHECK(sim.max_lubrication_damping_dt() == Approx(1.5).epsilon(1e-9));
     CHECK(sim.max_lubrication_damping_lower_dt() == Approx(1.5).epsilon(1e-9));
   }
   // A sphere of d = 0.5 and neighbours of d = 1 (d_ij = 1/3): its own mode has rate 2c/m_s with two neighbours
   // along an axis, against the pair mode's c (1/m_s + 1/m_b) = 1.125 c/m_s. At a step where the pair mode is
   // at λ dt = 1.5 the sphere's is at 2.67 > 2: the run stops, naming it.
-  const double d_ij = 1.0 / 3.0, c = 1.5 * pi * eta * d_ij / p.fluid.h_inner;
+  const double d_ij = 1.0 / 3.0, c = 1.5 * pi * eta * d_ij / p.lubrication.h_inner;
   const double m_s = core::sphere_mass(0.5), m_b = core::sphere_mass(1.0);
   p.dt = 1.5 / (c * (1.0 / m_s + 1.0 / m_b));
-  const double reach = 0.75 + 0.5 * p.fluid.h_inner * d_ij;
+  const double reach = 0.75 + 0.5 * p.lubrication.h_inner * d_ij;
   std::vector<core::ParticleState> one_axis = {test::particle(0, 0.5, o),
                                                test::particle(1, 1.0, o + Vec3{reach, 0, 0})};
   {

@@ -97,7 +97,7 @@ TEST_CASE("a pair across the y boundary sees the Lees-Edwards shifted velocity",
   const Vec3 fluctuation_a{0.002, -0.001, 0.0005}, fluctuation_b{-0.001, 0.003, 0.0};
   const Vec3 wa{0.01, 0.0, -0.02}, wb{0.0, 0.01, 0.03};
   core::SimulationParams p;
-  p.fluid.eta = 0.01;
+  p.lubrication.eta = 0.01;
   p.shear_rate = gammadot;
   p.dt = 0.01;
 
@@ -121,7 +121,7 @@ TEST_CASE("total momentum is conserved to round-off", "[engine]") {
   Vec3 lengths;
   const auto ps = random_state(300, 0.55, 5, &lengths, 0.01);
   core::SimulationParams p;
-  p.fluid.eta = 0.01;
+  p.lubrication.eta = 0.01;
   p.dt = 0.01;
   p.skin = 0.02;
   comm::Communicator exchange(MPI_COMM_WORLD);
@@ -139,7 +139,7 @@ TEST_CASE("contact history survives neighbour-list rebuilds and a box flip", "[e
   const auto ps = random_state(300, 0.58, 9, &lengths, 0.0);
   const double gammadot = 0.01;
   core::SimulationParams p;
-  p.fluid.eta = 0.002;
+  p.lubrication.eta = 0.002;
   p.shear_rate = gammadot;
   p.dt = 0.02;
   // Shear from rest to strain 0.48, then continue for 400 steps (strain 0.08) through the flip at 0.5 twice:
@@ -266,7 +266,7 @@ TEST_CASE("unwrapped positions stay continuous through wraps and box flips", "[e
   Vec3 lengths;
   const auto ps = random_state(200, 0.5, 4, &lengths, 0.0);
   core::SimulationParams p;
-  p.fluid.eta = 0.002;
+  p.lubrication.eta = 0.002;
   p.shear_rate = 0.05;
   p.dt = 0.02;
   comm::Communicator exchange(MPI_COMM_WORLD);
@@ -300,7 +300,7 @@ TEST_CASE("deterministic summation: trajectories do not depend on the particles'
   Vec3 lengths;
   const auto ps = random_state(300, 0.58, 12, &lengths, 0.0);
   core::SimulationParams p;
-  p.fluid.eta = 0.002;
+  p.lubrication.eta = 0.002;
   p.shear_rate = 0.01;
   p.dt = 0.02;
   p.deterministic = true;

@@ -24,7 +24,7 @@ Kicked solve_pair(const core::SimulationParams& p, double gap, const Vec3 v[2], 
   const core::Box box({10, 10, 10}, 0.0);
   test::BuiltStore b(
       {test::particle(0, 1.0, {5, 5, 5}, v[0], w[0]), test::particle(1, 1.0, {6 + gap, 5.02, 5}, v[1], w[1])}, box,
-      p.fluid.h_outer, 0.1);
+      p.lubrication.h_outer, 0.1);
   core::ImplicitLubrication solver;
   const core::Communication comm = b.exchange;
   solver.solve(b.store, b.list, box, p, comm.halo, comm.reductions, {}, h, nullptr);
@@ -45,16 +45,16 @@ TEST_CASE("implicit lubrication, one pair: the exact backward-Euler solution whe
   // Normal lubrication only: the relative normal velocity w = (v_0 − v_1)·n obeys m_red ẇ = −c w, so backward Euler
   // gives w⁺ = w⁻ / (1 + h c / m_red); the tangential relative velocity and the centre-of-mass velocity keep theirs.
   core::SimulationParams p;
-  p.fluid.eta = 0.25;
-  p.fluid.tangential = false;
-  p.fluid.implicit = true;
-  p.fluid.implicit_tolerance = 1e-12;
+  p.lubrication.eta = 0.25;
+  p.lubrication.tangential = false;
+  p.lubrication.implicit = true;
+  p.lubrication.implicit_tolerance = 1e-12;
   const double gap = 0.002;  // above the clamp h_in d_ij = 5e-4
   const Vec3 r = {-(1.0 + gap), -0.02, 0.0};
   const double dist = core::norm(r);
   const Vec3 n = (1.0 / dist) * r;
   const double h_gap = dist - 1.0, d_ij = 0.5;
-  const double c = 1.5 * std::numbers::pi * p.fluid.eta * d_ij * d_ij / h_gap;
+  const double c = 1.5 * std::numbers::pi * p.lubrication.eta * d_ij * d_ij / h_gap;
   const double m = core::sphere_mass(1.0), m_red = 0.5 * m;
   const double h = 0.1;
   REQUIRE(h * c / m_red > 40.0);  // explicit Euler would multiply w by 1 − h c/m_red < −39
@@ -82,9 +82,9 @@ TEST_CASE(
     "momentum is conserved and energy decreases",
     "[implicit]") {
   core::SimulationParams p;
-  p.fluid.eta = 0.5;
-  p.fluid.implicit = true;
-  p.fluid.implicit_tolerance = 1e-12;
+  p.lubrication.eta = 0.5;
+  p.lubrication.implicit = true;
+  p.lubrication.implicit_tolerance = 1e-12;
   const double gap = 0.0002;  // below the clamp: h_eff = h_in d_ij
   const double h = 0.05;
   const Vec3 v[2] = {{0.3, 0.1, -0.2}, {-0.2, 0.0, 0.05}}, w[2] = {{0.0, 0.4, 1.0}, {-0.3, 0.0, 0.2}};
@@ -94,7 +94,7 @@ TEST_CASE(
   const core::PairGeometry g = core::make_geometry(r_ij, 0.5, 0.5);
   const Vec3 v_ij = k.v[0] - k.v[1];
   const core::LubricationForce l =
-      core::lubrication_force<true>(g, v_ij, core::surface_velocity(g, v_ij, k.w[0], k.w[1]), p.fluid);
+      core::lubrication_force<true>(g, v_ij, core::surface_velocity(g, v_ij, k.w[0], k.w[1]), p.lubrication);
   const Vec3 f = l.normal + l.tangential, arm = core::cross(-g.n, l.tangential);
   const double m = core::sphere_mass(1.0), inertia = core::sphere_inertia(1.0);
   const double scale = core::norm(v[0] - v[1]) * m;
@@ -114,8 +114,8 @@ TEST_CASE("implicit lubrication: a suspension at eta_hat = 1 runs stably at the 
           "[implicit]") {
   // Unsheared (a Lees–Edwards wrap changes the momentum by m γ̇ L_y), random velocities that the fluid damps.
   core::SimulationParams p;
-  p.fluid.eta = 1.0;
-  p.fluid.implicit = true;
+  p.lubrication.eta = 1.0;
+  p.lubrication.implicit = true;
   p.dt = 0.07;  // the contact step; the explicit lubrication limit would be 0.2 · 2 m_red / c ≈ 1.1e-4
   p.skin = 0.1;
   core::PackingSpec spec;

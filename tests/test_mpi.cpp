@@ -100,7 +100,7 @@ Comparison compare_runs(const core::SimulationParams& p, const core::Box& box,
 
 TEST_CASE("a sheared lubricated suspension through a box flip: parallel equals serial", "[mpi]") {
   core::SimulationParams p;
-  p.fluid.eta = 0.002;
+  p.lubrication.eta = 0.002;
   p.shear_rate = 0.02;
   p.dt = 0.02;
   p.skin = 0.05;  // many rebuilds, hence many migrations
@@ -162,7 +162,7 @@ TEST_CASE("a dry frictional granular gas: parallel equals serial, particles and 
 TEST_CASE("deterministic summation: the same bits on any number of ranks over 2000 steps and a flip", "[mpi]") {
   for (const bool lubricated : {false, true}) {
     core::SimulationParams p;
-    p.fluid.eta = lubricated ? 0.002 : 0.0;
+    p.lubrication.eta = lubricated ? 0.002 : 0.0;
     p.shear_rate = 0.02;  // 2000 steps of 0.02: strain 0.8, through the flip at 0.5
     p.dt = 0.02;
     p.skin = 0.05;
@@ -185,8 +185,8 @@ TEST_CASE("implicit lubrication, deterministic: the same bits on any number of r
   // iteration count and every bit follow the one-rank run (core/ImplicitLubrication.hpp, docs/model.md §M16).
   // η̂_f = 0.05 at dt = 0.02: 20 times the explicit lubrication limit.
   core::SimulationParams p;
-  p.fluid.eta = 0.05;
-  p.fluid.implicit = true;
+  p.lubrication.eta = 0.05;
+  p.lubrication.implicit = true;
   p.shear_rate = 0.04;  // 800 steps of 0.02: strain 0.64, through the flip at 0.5
   p.dt = 0.02;
   p.skin = 0.05;
@@ -218,9 +218,9 @@ TEST_CASE("scenes whose forward exchange carries fewer fields, ids beyond 2^53: 
                                  Variant{"tangential, surface velocity", 0.002, true, true}}) {
     core::SimulationParams p;
     p.contact.mu_p = 0.0;
-    p.fluid.eta = variant.eta;
-    p.fluid.tangential = variant.tangential;
-    p.fluid.surface_velocity = variant.surface_velocity;
+    p.lubrication.eta = variant.eta;
+    p.lubrication.tangential = variant.tangential;
+    p.lubrication.surface_velocity = variant.surface_velocity;
     p.shear_rate = 0.02;
     p.dt = 0.02;
     p.skin = 0.05;
@@ -242,7 +242,7 @@ TEST_CASE("scenes whose forward exchange carries fewer fields, ids beyond 2^53: 
 
 TEST_CASE("METIS decomposition, re-partitioned at every rebuild: the same bits as one rank", "[mpi][metis]") {
   core::SimulationParams p;
-  p.fluid.eta = 0.002;
+  p.lubrication.eta = 0.002;
   p.shear_rate = 0.02;
   p.dt = 0.02;
   p.skin = 0.05;

@@ -16,7 +16,7 @@ namespace {
 core::ContactParams contact_params() {
   return {1.0, 2.0 / 7.0, 1.0};
 }
-core::LubricationParams fluid_params(double eta) {
+core::LubricationParams lubrication_params(double eta) {
   core::LubricationParams p;
   p.eta = eta;
   return p;
@@ -33,7 +33,8 @@ struct TwoBody {
   std::vector<Vec3> history;
   core::SimulationParams params;
   TwoBody(const core::ParticleState& a, const core::ParticleState& b, const core::SimulationParams& p)
-      : built({a, b}, core::Box({30.0, 30.0, 30.0}, 0.0), p.fluid.enabled() ? p.fluid.h_outer : 0.0, 0.2), params(p) {}
+      : built({a, b}, core::Box({30.0, 30.0, 30.0}, 0.0), p.lubrication.enabled() ? p.lubrication.h_outer : 0.0, 0.2),
+        params(p) {}
   void evaluate() {
     auto& s = built.store;
     std::fill(s.force.begin(), s.force.end(), Vec3{});
@@ -105,7 +106,7 @@ TEST_CASE("contact history is erased when the contact opens", "[laws][contact]")
 TEST_CASE("normal lubrication: -(3 pi eta d_ij^2 / 2h)(v_ij . n) n", "[laws][lubrication]") {
   // d_i = d_j = 1: d_ij = 1/2; h = 0.01; approach at 0.2.
   const auto g = core::make_geometry({1.01, 0.0, 0.0}, 0.5, 0.5);
-  const auto l = core::lubrication_force<true>(g, {-0.2, 0.0, 0.0}, {-0.2, 0.0, 0.0}, fluid_params(0.1));
+  const auto l = core::lubrication_force<true>(g, {-0.2, 0.0, 0.0}, {-0.2, 0.0, 0.0}, lubrication_params(0.1));
   check_vec(l.normal, {3.0 * pi * 0.1 * 0.25 / (2.0 * 0.01) * 0.2, 0.0, 0.0});
   check_vec(l.tangential, {});
 }
@@ -114,7 +115,7 @@ TEST_CASE("tangential lubrication: -(4 pi eta d_ij / 5)(1 + 1/4) ln(d_ij / h) v_
           "[laws][lubrication]") {
   const auto g = core::make_geometry({1.01, 0.0, 0.0}, 0.5, 0.5);
   const Vec3 v{0.0, 0.1, 0.0};
-  const auto l = core::lubrication_force<true>(g, v, v, fluid_params(0.1));
+  const auto l = core::lubrication_force<true>(g, v, v, lubrication_params(0.1));
   check_vec(l.tangential, {0.0, -(4.0 * pi * 0.1 * 0.5 / 5.0) * 1.25 * std::log(0.5 / 0.01) * 0.1, 0.0});
   check_vec(l.normal, {});
 }
@@ -122,9 +123,10 @@ TEST_CASE("tangential lubrication: -(4 pi eta d_ij / 5)(1 + 1/4) ln(d_ij / h) v_
 TEST_CASE("lubrication is clamped at the inner cut-off, also in overlap", "[laws][lubrication]") {
   const Vec3 v{-0.2, 0.1, 0.0};
   const auto at_inner =
-      core::lubrication_force<true>(core::make_geometry({1.0005, 0, 0}, 0.5, 0.5), v, v, fluid_params(0.1));
+      core::lubrication_force<true>(core::make_geometry({1.0005, 0, 0}, 0.5, 0.5), v, v, lubrication_params(0.1));
   for (double dist : {1.0001, 0.99}) {
-    const auto l = core::lubrication_force<true>(core::make_geometry({dist, 0, 0}, 0.5, 0.5), v, v, fluid_params(0.1));
+    const auto l =
+        core::lubrication_force<true>(core::make_geometry({dist, 0, 0}, 0.5, 0.5), v, v, lubrication_params(0.1));
     check_vec(l.normal, at_inner.normal, 1e-9);
     check_vec(l.tangential, at_inner.tangential, 1e-9);
   }
@@ -133,7 +135,7 @@ TEST_CASE("lubrication is clamped at the inner cut-off, also in overlap", "[laws
 
 TEST_CASE("lubrication stops at the outer cut-off h_out = 0.05 d_ij", "[laws][lubrication]") {
   core::SimulationParams p;
-  p.fluid.eta = 0.1;
+  p.lubrication.eta = 0.1;
   p.contact.mu_p = 0.0;
   p.dt = 0.01;
   for (const auto& [gap, active] : {std::pair{0.0249, true}, std::pair{0.0251, false}}) {
@@ -153,11 +155,13 @@ TEST_CASE("unequal spheres: the laws are symmetric in i and j and Newton's third
   const Vec3 r{0.3, 1.2, -0.15};
   const Vec3 rr = (1.0 / core::norm(r)) * (ri + rj + 0.01) * r;  // gap 0.01 < 0.05 d_ij = 0.029
   const Vec3 vi{0.01, -0.02, 0.005}, vj{-0.015, 0.01, 0.0}, wi{0.1, 0.2, -0.3}, wj{-0.2, 0.05, 0.1};
-  const auto fluid = fluid_params(0.02);
+  const auto lubrication = lubrication_params(0.02);
   const auto gij = core::make_geometry(rr, ri, rj);
   const auto gji = core::make_geometry(-rr, rj, ri);
-  const auto lij = core::lubrication_force<true>(gij, vi - vj, core::surface_velocity(gij, vi - vj, wi, wj), fluid);
-  const auto lji = core::lubrication_force<true>(gji, vj - vi, core::surface_velocity(gji, vj - vi, wj, wi), fluid);
+  const auto lij =
+      core::lubrication_force<true>(gij, vi - vj, core::surface_velocity(gij, vi - vj, wi, wj), lubrication);
+  const auto lji =
+      core::lubrication_force<true>(gji, vj - vi, core::surface_velocity(gji, vj - vi, wj, wi), lubrication);
   check_vec(lij.normal, -lji.normal, 1e-15);
   check_vec(lij.tangential, -lji.tangential, 1e-15);
   // d_ij = 2 r_i r_j / (r_i + r_j) and the shape factor with (d_i − d_j)/(d_i + d_j) = −1/6.
@@ -168,7 +172,7 @@ TEST_CASE("unequal spheres: the laws are symmetric in i and j and Newton's third
   check_vec(lij.tangential, expected_t, 1e-14);
 
   core::SimulationParams p;
-  p.fluid = fluid;
+  p.lubrication = lubrication;
   p.dt = 0.01;
   TwoBody two(test::particle(5, 2 * ri, Vec3{10, 10, 10} + rr, vi, wi), test::particle(3, 2 * rj, {10, 10, 10}, vj, wj),
               p);

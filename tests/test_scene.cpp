@@ -26,7 +26,7 @@ TEST_CASE("a valid scene is parsed into its parameters", "[scene]") {
   CHECK(*s.strain == 2.0);
   CHECK(s.count == 2000);
   const auto p = s.simulation_params(1.0);
-  CHECK(p.fluid.eta == 2.15e-3);
+  CHECK(p.lubrication.eta == 2.15e-3);
   CHECK(p.contact.kt == Approx(2.0 / 7.0));
   CHECK(p.dt > 0.0);
 }

@@ -127,11 +127,11 @@ std::string with_disk_hint(std::string message, const std::string& dir) {
 }
 
 std::string kernel_name(const core::SimulationParams& p) {
-  std::string s = p.fluid.enabled()
-                      ? (p.fluid.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
+  std::string s = p.lubrication.enabled()
+                      ? (p.lubrication.tangential_enabled() ? "lubrication(normal+tangential)" : "lubrication(normal)")
                       : "dry";
   s += p.contact.friction() ? " + frictional contact" : " + frictionless contact";
-  if (p.fluid.enabled() && p.fluid.implicit) s += ", implicit lubrication (docs/model.md M16)";
+  if (p.lubrication.enabled() && p.lubrication.implicit) s += ", implicit lubrication (docs/model.md M16)";
   return s;
 }
 
@@ -432,7 +432,7 @@ RunPlan plan_run(const RunOptions& options, const RunScene& run, const LocalPart
   if (resuming && params.dt != run.resume.dt)
     throw io::CheckpointError(options.restart + ": its run.dt " + std::to_string(run.resume.dt) +
                               " differs from the scene's; a continued run keeps its time step");
-  plan.limits = core::automatic_time_step(params.contact, params.fluid, d_min, params.shear_rate);
+  plan.limits = core::automatic_time_step(params.contact, params.lubrication, d_min, params.shear_rate);
   plan.box = resuming ? core::Box::from_state(local.restored->local.box)
                       : core::Box(local.lengths, params.shear_rate, local.box_strain);
   plan.phi = solid_volume / plan.box.volume();
@@ -796,7 +796,7 @@ void assess_results(io::RunReport& report, const core::Simulation& sim, const io
     report.stopping = steady_stop.verdict(sim.samples(), scene);
     // A steady-targeted run averages from the transient end it found; a fixed-length one from its discard keys.
     report.steady = analysis::steady_state(
-        sim.samples(), params.shear_rate, params.fluid.eta, n_total,
+        sim.samples(), params.shear_rate, params.lubrication.eta, n_total,
         scene.stops_when_steady() ? report.stopping.transient_end_strain : scene.discard_strain, scene.discard_steps);
   } catch (const std::runtime_error& e) {
     report.steady_error = e.what();

@@ -71,8 +71,8 @@ void ImplicitLubrication::sweep(ParticleStore& store, const SimulationParams& pa
   // F_L = −R(x) U + b pair by pair (Eq. 1 with the coefficients of this solve), the force on i and −F on j, the
   // torques r (−n) × F^t on both (§M4): the same law as the explicit kernel (core/PairForces.cpp). `keep` stores
   // each pair's force for the tally.
-  const bool tangential = params.fluid.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(params.fluid);
+  const bool tangential = params.lubrication.tangential_enabled();
+  const bool torques = tangential && lubrication_torques(params.lubrication);
   const bool deterministic = static_cast<bool>(gather);
   if (!deterministic) {
     std::fill(store.force.begin(), store.force.end(), Vec3{});
@@ -104,9 +104,9 @@ void ImplicitLubrication::sweep(ParticleStore& store, const SimulationParams& pa
 void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, const Box& box,
                                 const SimulationParams& params, HaloPlan& halo, Reductions& reductions,
                                 const Gather& gather, double h, PairTally* tally) {
-  const LubricationParams& fluid = params.fluid;
-  const bool tangential = fluid.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(fluid);
+  const LubricationParams& lubrication = params.lubrication;
+  const bool tangential = lubrication.tangential_enabled();
+  const bool torques = tangential && lubrication_torques(lubrication);
   const bool deterministic = static_cast<bool>(gather);
   const std::size_t n = store.n_owned();
 
@@ -119,7 +119,7 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
   // The lubricated pairs and their coefficients at the current positions (the explicit kernel's range test and
   // Eq. 1 at the clamped gap, §M6).
   pairs_.clear();
-  const double reach = 1.0 + 0.5 * fluid.h_outer;
+  const double reach = 1.0 + 0.5 * lubrication.h_outer;
   for (std::size_t i = 0; i < list.rows(); ++i) {
     for (std::uint32_t k = list.begin(i); k < list.end(i); ++k) {
       const std::uint32_t j = list.neighbor(k);
@@ -131,17 +131,17 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
       const double dist = std::sqrt(dist2);
       const double gap = dist - sum_r;
       const double d_ij = 2.0 * ri * rj / sum_r;
-      if (gap >= fluid.h_outer * d_ij) continue;
-      const double h_eff = std::max(gap, fluid.h_inner * d_ij);
+      if (gap >= lubrication.h_outer * d_ij) continue;
+      const double h_eff = std::max(gap, lubrication.h_inner * d_ij);
       Pair p{k,   static_cast<std::uint32_t>(i),
              j,   (1.0 / dist) * r_ij,
-             gap, 1.5 * std::numbers::pi * fluid.eta * d_ij * d_ij / h_eff,
+             gap, 1.5 * std::numbers::pi * lubrication.eta * d_ij * d_ij / h_eff,
              0.0};
       if (tangential) {
         const double sum_d = 2.0 * sum_r;
         const double diff = 2.0 * (ri - rj) / sum_d;
         const double shape = 1.0 + d_ij / sum_d + diff * diff;
-        p.ct = 0.8 * std::numbers::pi * fluid.eta * d_ij * shape * std::log(d_ij / h_eff);
+        p.ct = 0.8 * std::numbers::pi * lubrication.eta * d_ij * shape * std::log(d_ij / h_eff);
       }
       pairs_.push_back(p);
     }
@@ -204,7 +204,7 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
   // the kick makes to the iterate; the solve stops once it is below fluid.implicit_tolerance × the largest velocity
   // change max_k |x − U⁻|_k, both maxima reduced over the ranks (order-independent, so every rank stops at the same
   // sweep). The cap is the a-priori count for a reduction 2κ/tol of the error, ρ_c = (√κ − 1)/(√κ + 1).
-  const double tol = fluid.implicit_tolerance;
+  const double tol = lubrication.implicit_tolerance;
   const double rho_c = (std::sqrt(kappa) - 1.0) / (std::sqrt(kappa) + 1.0);
   std::int64_t cap = kSweepCap;
   if (rho_c > 0.0) {
@@ -221,7 +221,7 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
     mass_[p] = 1.0 / store.inv_mass[p];
     inertia_[p] = 1.0 / store.inv_inertia[p];
   }
-  const FieldSet fields = velocity_fields(fluid);
+  const FieldSet fields = velocity_fields(lubrication);
   const bool keep = tally != nullptr;
   auto residual = [&]() {
     // r and the two maxima of the stop test, squared (the same order, no square roots).
@@ -328,9 +328,9 @@ void ImplicitLubrication::tally_update(ParticleStore& store, const Box& box, con
     store.v[p] = v0_[p] + (half_h * store.inv_mass[p]) * store.force[p];
     store.omega[p] = w0_[p] + (half_h * store.inv_inertia[p]) * store.torque[p];
   }
-  halo.forward(store, box, velocity_fields(params.fluid));
-  const bool tangential = params.fluid.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(params.fluid);
+  halo.forward(store, box, velocity_fields(params.lubrication));
+  const bool tangential = params.lubrication.tangential_enabled();
+  const bool torques = tangential && lubrication_torques(params.lubrication);
   std::unordered_map<PairKey, std::size_t, PairKeyHash> record_of;
   if (tally.records) {
     for (std::size_t r = 0; r < tally.records->size(); ++r)

@@ -29,7 +29,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
   Vec3* __restrict pair_force = Deterministic ? results->force.data() : nullptr;
   Vec3* __restrict pair_arm = Deterministic ? results->arm.data() : nullptr;
   const ContactParams contact = params.contact;
-  const LubricationParams fluid = params.fluid;
+  const LubricationParams fluid = params.lubrication;
   // The time over which the tangential history advances: the step, or none for HistoryUpdate::Hold.
   const double history_dt = history_update == HistoryUpdate::Advance ? params.dt : 0.0;
   // The outer cut-off, relative to r_i + r_j, cannot exceed 1 + h_out/2 since d_ij ≤ (r_i + r_j)/2; pairs beyond it

@@ -4,8 +4,8 @@
 //
 // "Skip what a scene does not need": the loop is compiled once per combination of
 //   lubrication on/off × tangential lubrication on/off × friction on/off × stress tally on/off,
-// and the scene picks one at run time, so a dry granular scene pays nothing for the fluid terms, a frictionless one
-// nothing for the tangential history, and a non-sampling step nothing for the tally.
+// and the scene picks one at run time, so a dry granular scene pays nothing for the lubrication terms, a frictionless
+// one nothing for the tangential history, and a non-sampling step nothing for the tally.
 //
 // Fields read: x, v, ω, radius (owned and ghost). Fields written: force, torque (owned and ghost), the tangential
 // history (aligned with the list).
@@ -76,9 +76,9 @@ struct KernelVariant {
 };
 
 inline KernelVariant kernel_variant(const SimulationParams& p, bool tally) {
-  // With implicit lubrication the kernel evaluates the contacts alone; core/ImplicitLubrication adds the fluid.
-  const bool lubrication = p.fluid.enabled() && !p.fluid.implicit;
-  return {lubrication, lubrication && p.fluid.tangential_enabled(), p.contact.friction(), tally, p.deterministic};
+  // With implicit lubrication the kernel evaluates the contacts alone; core/ImplicitLubrication adds the lubrication.
+  const bool lubrication = p.lubrication.enabled() && !p.lubrication.implicit;
+  return {lubrication, lubrication && p.lubrication.tangential_enabled(), p.contact.friction(), tally, p.deterministic};
 }
 
 /// Per-list-entry results of the deterministic variant: the force on the row particle i, and the torque arm

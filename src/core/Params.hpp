@@ -32,7 +32,7 @@ struct LubricationParams {
 
 struct SimulationParams {
   ContactParams contact;
-  LubricationParams fluid;
+  LubricationParams lubrication;
   double shear_rate = 0.0;        ///< γ̇ (= γ̂̇)
   double dt = 0.0;                ///< time step, in t0
   double skin = 0.1;              ///< Verlet-list skin, in d_s

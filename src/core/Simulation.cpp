@@ -28,8 +28,9 @@ double not_nan(double v) {
 // owned velocities. A new ghost read in the kernel must be added here.
 FieldSet forward_fields(const SimulationParams& p, bool pair_records) {
   FieldSet fields = field_bit("x");
-  if (p.contact.friction() || p.fluid.enabled() || pair_records) fields |= field_bit("v");
-  if (p.contact.friction() || (p.fluid.tangential_enabled() && p.fluid.surface_velocity)) fields |= field_bit("omega");
+  if (p.contact.friction() || p.lubrication.enabled() || pair_records) fields |= field_bit("v");
+  if (p.contact.friction() || (p.lubrication.tangential_enabled() && p.lubrication.surface_velocity))
+    fields |= field_bit("omega");
   return fields;
 }
 static_assert((fields_of(kForward) & (field_bit("x") | field_bit("v") | field_bit("omega"))) == fields_of(kForward));
@@ -66,7 +67,7 @@ Simulation::Simulation(const SimulationParams& params, const Box& box, const std
     r_max = std::max(r_max, 0.5 * p.diameter);
   }
   r_max_ = reductions_.max_all(r_max);
-  h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  h_outer_ = params_.lubrication.enabled() ? params_.lubrication.h_outer : 0.0;
   check_box_size();
   rebuild();
   check_lubrication_damping(true);
@@ -90,7 +91,7 @@ Simulation::Simulation(const SimulationParams& params, const SimulationCheckpoin
   double r_max = 0.0;
   for (std::size_t i = 0; i < n; ++i) r_max = std::max(r_max, store_.radius[i]);
   r_max_ = reductions_.max_all(r_max);
-  h_outer_ = params_.fluid.enabled() ? params_.fluid.h_outer : 0.0;
+  h_outer_ = params_.lubrication.enabled() ? params_.lubrication.h_outer : 0.0;
   check_box_size();
   history_cold_.insert(state.history.begin(), state.history.end());
   // The plans of the last rebuild, from its positions and box (no migration or sort: the particles are where that
@@ -217,7 +218,7 @@ void Simulation::check_lubrication_damping(bool defer) {
   // the force (diagonal) and torque (off-diagonal) slots and the reverse exchange, since a pair is listed on one rank
   // only; forces are zeroed and recomputed right after every rebuild.
   // Implicit lubrication (§M16) is stable at any damping rate: no bound applies.
-  if (!params_.fluid.enabled() || implicit_lubrication()) return;
+  if (!params_.lubrication.enabled() || implicit_lubrication()) return;
   ScopedTimer timer(timers_.neighbor);  // part of the rebuild
   std::fill(store_.force.begin(), store_.force.end(), Vec3{});
   std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
@@ -226,7 +227,7 @@ void Simulation::check_lubrication_damping(bool defer) {
     for (std::uint32_t k = list_.begin(i); k < list_.end(i); ++k) {
       const std::uint32_t j = list_.neighbor(k);
       const PairGeometry g = make_geometry(store_.x[i] - store_.x[j], store_.radius[i], store_.radius[j]);
-      const double c = lubrication_damping(g, params_.fluid);
+      const double c = lubrication_damping(g, params_.lubrication);
       if (c == 0.0) continue;
       const Vec3 diagonal = c * Vec3{g.n.x * g.n.x, g.n.y * g.n.y, g.n.z * g.n.z};
       const Vec3 off = c * Vec3{g.n.x * g.n.y, g.n.x * g.n.z, g.n.y * g.n.z};

@@ -166,7 +166,7 @@ class Simulation {
   double max_lubrication_damping_dt() const { return max_lubrication_damping_dt_; }
   double max_lubrication_damping_lower_dt() const { return max_lubrication_damping_lower_dt_; }
   /// Whether lubrication is integrated implicitly (docs/model.md §M16), and the solves' counts of this invocation.
-  bool implicit_lubrication() const { return params_.fluid.enabled() && params_.fluid.implicit; }
+  bool implicit_lubrication() const { return params_.lubrication.enabled() && params_.lubrication.implicit; }
   const ImplicitLubricationStats& implicit_lubrication_stats() const { return implicit_.stats(); }
 
   /// Owned particles' current state.

@@ -9,7 +9,7 @@
 
 namespace rheodem::core {
 
-TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& fluid, double d_min,
+TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& lubrication, double d_min,
                                    double shear_rate) {
   TimeStepLimits limits;
   const double m_min = sphere_mass(d_min);
@@ -18,10 +18,10 @@ TimeStepLimits automatic_time_step(const ContactParams& contact, const Lubricati
   const double k_eff = contact.friction() ? std::max(contact.kn, 3.5 * contact.kt) : contact.kn;
   limits.contact = kContactStepFraction * std::sqrt(m_min / k_eff);
   limits.lubrication = std::numeric_limits<double>::infinity();
-  if (fluid.enabled() && !fluid.implicit) {  // implicit lubrication (§M16) sets no limit
+  if (lubrication.enabled() && !lubrication.implicit) {  // implicit lubrication (§M16) sets no limit
     const double m_red = 0.5 * m_min;
     const double d_ij = 0.5 * d_min;
-    const double damping = 1.5 * std::numbers::pi * fluid.eta * d_ij * d_ij / (fluid.h_inner * d_ij);
+    const double damping = 1.5 * std::numbers::pi * lubrication.eta * d_ij * d_ij / (lubrication.h_inner * d_ij);
     limits.lubrication = kLubricationStepFraction * 2.0 * m_red / damping;
   }
   limits.shear = shear_rate > 0.0 ? kShearStepFraction / shear_rate : std::numeric_limits<double>::infinity();

@@ -40,7 +40,7 @@ inline constexpr double kLubricationStepFraction = 0.2;
 inline constexpr double kShearStepFraction = 0.01;
 
 /// Limits for a scene whose smallest diameter is d_min (the lightest pair is two of those).
-TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& fluid, double d_min,
+TimeStepLimits automatic_time_step(const ContactParams& contact, const LubricationParams& lubrication, double d_min,
                                    double shear_rate);
 
 }  // namespace rheodem::core
