@@ -1,9 +1,11 @@
 #include "core/ImplicitLubrication.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numbers>
 #include <unordered_map>
+#include <utility>
 
 #include "core/ContactHistory.hpp"
 #include "core/PairLaws.hpp"
@@ -15,11 +17,34 @@ namespace {
 // A hard cap on the sweeps of one solve, far above the a-priori count of M16.4 for η̂_f ≤ 1 at the contact step.
 constexpr std::int64_t kSweepCap = 20000;
 
+// Which parts of F^l act: the tangential force, and the torques with it when it acts on the surface velocity (§M6).
+struct Parts {
+  bool tangential, torques;
+};
+Parts parts_of(const LubricationParams& p) {
+  const bool tangential = p.tangential_enabled();
+  return {tangential, tangential && lubrication_torques(p)};
+}
+
 // The ghost fields a sweep reads: v always, ω when the tangential force acts on the surface velocity (§M6).
 FieldSet velocity_fields(const LubricationParams& p) {
   FieldSet f = field_bit("v");
-  if (p.tangential_enabled() && lubrication_torques(p)) f |= field_bit("omega");
+  if (parts_of(p).torques) f |= field_bit("omega");
   return f;
+}
+
+// The sweeps a solve may take: the a-priori count of M16.4 for a reduction 2κ/tol of the error with the Chebyshev
+// rate ρ_c = (√κ − 1)/(√κ + 1), and a margin; never more than kSweepCap.
+std::int64_t sweep_cap(double kappa, double tol) {
+  const double rho_c = (std::sqrt(kappa) - 1.0) / (std::sqrt(kappa) + 1.0);
+  if (!(rho_c > 0.0)) return kSweepCap;
+  const double count = std::ceil(std::log(2.0 * kappa / tol) / -std::log(rho_c));
+  return std::min<std::int64_t>(kSweepCap, static_cast<std::int64_t>(count) + 10);
+}
+
+void clear_forces(ParticleStore& store) {
+  std::fill(store.force.begin(), store.force.end(), Vec3{});
+  std::fill(store.torque.begin(), store.torque.end(), Vec3{});
 }
 
 }  // namespace
@@ -71,31 +96,24 @@ void ImplicitLubrication::sweep(ParticleStore& store, const SimulationParams& pa
   // F_L = −R(x) U + b pair by pair (Eq. 1 with the coefficients of this solve), the force on i and −F on j, the
   // torques r (−n) × F^t on both (§M4): the same law as the explicit kernel (core/PairForces.cpp). `keep` stores
   // each pair's force for the tally.
-  const bool tangential = params.lubrication.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(params.lubrication);
+  const auto [tangential, torques] = parts_of(params.lubrication);
   const bool deterministic = static_cast<bool>(gather);
-  if (!deterministic) {
-    std::fill(store.force.begin(), store.force.end(), Vec3{});
-    std::fill(store.torque.begin(), store.torque.end(), Vec3{});
-  }
+  if (!deterministic) clear_forces(store);
+  // One compiled sweep per combination; the index 4 tangential + 8 torques (torques imply the tangential force),
+  // 2 deterministic, 1 keep.
   using Fn = void (ImplicitLubrication::*)(ParticleStore&);
-  static constexpr Fn kTable[] = {
-      &ImplicitLubrication::sweep_pairs<false, false, false, false>,
-      &ImplicitLubrication::sweep_pairs<false, false, false, true>,
-      &ImplicitLubrication::sweep_pairs<false, false, true, false>,
-      &ImplicitLubrication::sweep_pairs<false, false, true, true>,
-      &ImplicitLubrication::sweep_pairs<true, false, false, false>,
-      &ImplicitLubrication::sweep_pairs<true, false, false, true>,
-      &ImplicitLubrication::sweep_pairs<true, false, true, false>,
-      &ImplicitLubrication::sweep_pairs<true, false, true, true>,
-      &ImplicitLubrication::sweep_pairs<true, true, false, false>,
-      &ImplicitLubrication::sweep_pairs<true, true, false, true>,
-      &ImplicitLubrication::sweep_pairs<true, true, true, false>,
-      &ImplicitLubrication::sweep_pairs<true, true, true, true>,
+  static constexpr auto make_table = []<std::size_t... I>(std::index_sequence<I...>) {
+    return std::array<Fn, sizeof...(I)>{
+        &ImplicitLubrication::sweep_pairs<(I >= 4), (I >= 8), (I & 2u) != 0, (I & 1u) != 0>...};
   };
+  static constexpr auto kTable = make_table(std::make_index_sequence<12>{});
   const std::size_t index = (torques ? 8u : tangential ? 4u : 0u) | (deterministic ? 2u : 0u) | (keep ? 1u : 0u);
   (this->*kTable[index])(store);
-  if (deterministic)
+  sum_over_owners(store, halo, gather);
+}
+
+void ImplicitLubrication::sum_over_owners(ParticleStore& store, HaloPlan& halo, const Gather& gather) {
+  if (gather)
     gather(results_);
   else
     halo.reverse(store);
@@ -104,20 +122,33 @@ void ImplicitLubrication::sweep(ParticleStore& store, const SimulationParams& pa
 void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, const Box& box,
                                 const SimulationParams& params, HaloPlan& halo, Reductions& reductions,
                                 const Gather& gather, double h, PairTally* tally) {
-  const LubricationParams& lubrication = params.lubrication;
-  const bool tangential = lubrication.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(lubrication);
-  const bool deterministic = static_cast<bool>(gather);
-  const std::size_t n = store.n_owned();
+  // Backward Euler in the lubrication (M16.1): the pairs and their coefficients, the preconditioner with its
+  // spectrum bound, the Chebyshev iteration, then the applied forces at its last iterate.
+  keep_start(store);
+  find_pairs(store, list, params.lubrication, static_cast<bool>(gather));
+  const double kappa = precondition(store, params.lubrication, halo, reductions, gather, h);
+  const Iteration iteration = iterate(store, box, params, halo, reductions, gather, h, kappa, tally != nullptr);
+  ++stats_.solves;
+  stats_.sweeps += iteration.sweeps;
+  stats_.max_sweeps = std::max(stats_.max_sweeps, iteration.sweeps);
+  if (!iteration.converged) ++stats_.unconverged;
+  finish(store, box, params, halo, h, tally);
+}
 
+void ImplicitLubrication::keep_start(const ParticleStore& store) {
   // U⁻ (owned and ghost) and the other forces.
+  const auto n = static_cast<std::ptrdiff_t>(store.n_owned());
   v0_.assign(store.v.begin(), store.v.end());
   w0_.assign(store.omega.begin(), store.omega.end());
-  fc_.assign(store.force.begin(), store.force.begin() + static_cast<std::ptrdiff_t>(n));
-  tc_.assign(store.torque.begin(), store.torque.begin() + static_cast<std::ptrdiff_t>(n));
+  fc_.assign(store.force.begin(), store.force.begin() + n);
+  tc_.assign(store.torque.begin(), store.torque.begin() + n);
+}
 
+void ImplicitLubrication::find_pairs(const ParticleStore& store, const NeighborList& list,
+                                     const LubricationParams& lubrication, bool deterministic) {
   // The lubricated pairs and their coefficients at the current positions (the explicit kernel's range test and
   // Eq. 1 at the clamped gap, §M6).
+  const bool tangential = lubrication.tangential_enabled();
   pairs_.clear();
   const double reach = 1.0 + 0.5 * lubrication.h_outer;
   for (std::size_t i = 0; i < list.rows(); ++i) {
@@ -152,34 +183,33 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
     results_.force.assign(list.size(), Vec3{});
     results_.arm.assign(list.size(), Vec3{});
   }
+}
 
+double ImplicitLubrication::precondition(ParticleStore& store, const LubricationParams& lubrication, HaloPlan& halo,
+                                         Reductions& reductions, const Gather& gather, double h) {
   // The preconditioner (Eq. M16.2): per sphere k, P_k^v = m_k + h Σ_pairs s, P_k^ω = I_k + h r_k² Σ_pairs q, with
   // s = max(2c_n, 4c_t), q = 4c_t (surface velocity; s = max(2c_n, 2c_t), q = 0 for the translational form;
   // s = 2c_n without F^{l,t}). Each pair's Uᵀ R_p U is at most Σ_{k∈{i,j}} (s |v_k|² + q r_k² |ω_k|²) (by
   // |a − b|² ≤ 2|a|² + 2|b|², twice for the four terms of the surface velocity), so Uᵀ(M + hR)U ≤ UᵀPU and
   // M ≤ M + hR: the spectrum of P⁻¹(M + hR) lies in [min_k min(m_k/P_k^v, I_k/P_k^ω), 1] (M16.3). The sums
   // travel through the torque-arm slot (τ = r Σ arm), which the gather and the reverse exchange add unsigned.
-  {
-    Vec3* __restrict t = store.torque.data();
-    if (!deterministic) {
-      std::fill(store.force.begin(), store.force.end(), Vec3{});
-      std::fill(store.torque.begin(), store.torque.end(), Vec3{});
+  const auto [tangential, torques] = parts_of(lubrication);
+  const bool deterministic = static_cast<bool>(gather);
+  Vec3* __restrict t = store.torque.data();
+  if (!deterministic) clear_forces(store);
+  for (const Pair& p : pairs_) {
+    const double s = tangential ? std::max(2.0 * p.cn, (torques ? 4.0 : 2.0) * p.ct) : 2.0 * p.cn;
+    const Vec3 arm{s, torques ? 4.0 * p.ct : 0.0, 0.0};
+    if (deterministic) {
+      results_.arm[p.k] = arm;
+    } else {
+      t[p.i] += store.radius[p.i] * arm;
+      t[p.j] += store.radius[p.j] * arm;
     }
-    for (const Pair& p : pairs_) {
-      const double s = tangential ? std::max(2.0 * p.cn, (torques ? 4.0 : 2.0) * p.ct) : 2.0 * p.cn;
-      const Vec3 arm{s, torques ? 4.0 * p.ct : 0.0, 0.0};
-      if (deterministic) {
-        results_.arm[p.k] = arm;
-      } else {
-        t[p.i] += store.radius[p.i] * arm;
-        t[p.j] += store.radius[p.j] * arm;
-      }
-    }
-    if (deterministic)
-      gather(results_);
-    else
-      halo.reverse(store);
   }
+  sum_over_owners(store, halo, gather);
+  // P⁻¹ and κ = 1/λ_min, the largest over the ranks.
+  const std::size_t n = store.n_owned();
   pv_inv_.resize(n);
   pw_inv_.resize(n);
   double kappa = 1.0;
@@ -193,7 +223,13 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
   }
   kappa = reductions.max_all(kappa);
   stats_.max_condition = std::max(stats_.max_condition, kappa);
+  return kappa;
+}
 
+ImplicitLubrication::Iteration ImplicitLubrication::iterate(ParticleStore& store, const Box& box,
+                                                            const SimulationParams& params, HaloPlan& halo,
+                                                            Reductions& reductions, const Gather& gather, double h,
+                                                            double kappa, bool keep) {
   // The Chebyshev semi-iteration on [λ_min, 1] = [1/κ, 1] (Saad Alg. 12.1 with the preconditioner P):
   //   x₀ = U⁻, r = M(U⁻ − x) + h(F_C + F_L(x)) (= the right-hand side of M16.1 minus (M + hR)x),
   //   θ = (1 + λ_min)/2, δ = (1 − λ_min)/2, σ = θ/δ, ρ₀ = 1/σ, d₀ = P⁻¹r₀/θ,
@@ -203,14 +239,38 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
   // U⁻ + hM⁻¹(F_C + F_L(x_k)) = x_k + M⁻¹r_k, so max_k |M⁻¹r|_k (ω as the surface speed r|Δω|) is the correction
   // the kick makes to the iterate; the solve stops once it is below fluid.implicit_tolerance × the largest velocity
   // change max_k |x − U⁻|_k, both maxima reduced over the ranks (order-independent, so every rank stops at the same
-  // sweep). The cap is the a-priori count for a reduction 2κ/tol of the error, ρ_c = (√κ − 1)/(√κ + 1).
-  const double tol = lubrication.implicit_tolerance;
-  const double rho_c = (std::sqrt(kappa) - 1.0) / (std::sqrt(kappa) + 1.0);
-  std::int64_t cap = kSweepCap;
-  if (rho_c > 0.0) {
-    const double count = std::ceil(std::log(2.0 * kappa / tol) / -std::log(rho_c));
-    cap = std::min<std::int64_t>(kSweepCap, static_cast<std::int64_t>(count) + 10);
+  // sweep), or at sweep_cap.
+  const double tol = params.lubrication.implicit_tolerance;
+  const std::int64_t cap = sweep_cap(kappa, tol);
+  const FieldSet fields = velocity_fields(params.lubrication);
+  size_iteration(store);
+  sweep(store, params, halo, gather, keep);
+  Iteration it{1, residual_small(store, reductions, h, tol)};
+  if (it.converged || !(kappa > 1.0)) {
+    it.converged = true;  // (κ = 1: no lubricated pair anywhere, F_L = 0, nothing to solve)
+    return it;
   }
+  const double lambda_min = 1.0 / kappa;
+  const double theta = 0.5 * (1.0 + lambda_min), delta = 0.5 * (1.0 - lambda_min);
+  const double sigma = theta / delta;
+  double rho = 1.0 / sigma;
+  first_direction(theta);
+  while (it.sweeps < cap) {
+    advance_iterate(store);
+    halo.forward(store, box, fields);
+    sweep(store, params, halo, gather, keep);
+    ++it.sweeps;
+    it.converged = residual_small(store, reductions, h, tol);
+    if (it.converged) break;
+    const double rho_next = 1.0 / (2.0 * sigma - rho);
+    update_direction(rho_next * rho, 2.0 * rho_next / delta);
+    rho = rho_next;
+  }
+  return it;
+}
+
+void ImplicitLubrication::size_iteration(const ParticleStore& store) {
+  const std::size_t n = store.n_owned();
   dv_.resize(n);
   dw_.resize(n);
   rv_.resize(n);
@@ -221,92 +281,81 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
     mass_[p] = 1.0 / store.inv_mass[p];
     inertia_[p] = 1.0 / store.inv_inertia[p];
   }
-  const FieldSet fields = velocity_fields(lubrication);
-  const bool keep = tally != nullptr;
-  auto residual = [&]() {
-    // r and the two maxima of the stop test, squared (the same order, no square roots).
-    const Vec3* __restrict v = store.v.data();
-    const Vec3* __restrict w = store.omega.data();
-    const Vec3* __restrict f = store.force.data();
-    const Vec3* __restrict t = store.torque.data();
-    const Vec3* __restrict v0 = v0_.data();
-    const Vec3* __restrict w0 = w0_.data();
-    const Vec3* __restrict fc = fc_.data();
-    const Vec3* __restrict tc = tc_.data();
-    const double* __restrict mass = mass_.data();
-    const double* __restrict inertia = inertia_.data();
-    const double* __restrict inv_mass = store.inv_mass.data();
-    const double* __restrict inv_inertia = store.inv_inertia.data();
-    const double* __restrict radius = store.radius.data();
-    Vec3* __restrict rv = rv_.data();
-    Vec3* __restrict rw = rw_.data();
-    double m0 = 0.0, m1 = 0.0;  // max |M⁻¹r|², max |x − U⁻|²
-    for (std::size_t p = 0; p < n; ++p) {
-      const double r2 = radius[p] * radius[p];
-      const Vec3 dv = v[p] - v0[p], dw = w[p] - w0[p];
-      rv[p] = h * (fc[p] + f[p]) - mass[p] * dv;
-      rw[p] = h * (tc[p] + t[p]) - inertia[p] * dw;
-      const double im = inv_mass[p], ii = inv_inertia[p];
-      m0 = std::max(m0, std::max(im * im * norm2(rv[p]), r2 * ii * ii * norm2(rw[p])));
-      m1 = std::max(m1, std::max(norm2(dv), r2 * norm2(dw)));
-    }
-    double m[2] = {m0, m1};
-    reductions.max_all(m);
-    return m[0] <= tol * tol * m[1];
-  };
-  sweep(store, params, halo, gather, keep);
-  std::int64_t sweeps = 1;
-  bool converged = residual();
-  if (!converged && kappa > 1.0) {
-    const double lambda_min = 1.0 / kappa;
-    const double theta = 0.5 * (1.0 + lambda_min), delta = 0.5 * (1.0 - lambda_min);
-    const double sigma = theta / delta;
-    double rho = 1.0 / sigma;
-    for (std::size_t p = 0; p < n; ++p) {
-      dv_[p] = (pv_inv_[p] / theta) * rv_[p];
-      dw_[p] = (pw_inv_[p] / theta) * rw_[p];
-    }
-    while (sweeps < cap) {
-      {
-        Vec3* __restrict v = store.v.data();
-        Vec3* __restrict w = store.omega.data();
-        const Vec3* __restrict dv = dv_.data();
-        const Vec3* __restrict dw = dw_.data();
-        for (std::size_t p = 0; p < n; ++p) {
-          v[p] += dv[p];
-          w[p] += dw[p];
-        }
-      }
-      halo.forward(store, box, fields);
-      sweep(store, params, halo, gather, keep);
-      ++sweeps;
-      converged = residual();
-      if (converged) break;
-      const double rho_next = 1.0 / (2.0 * sigma - rho);
-      const double a = rho_next * rho, b = 2.0 * rho_next / delta;
-      {
-        Vec3* __restrict dv = dv_.data();
-        Vec3* __restrict dw = dw_.data();
-        const Vec3* __restrict rv = rv_.data();
-        const Vec3* __restrict rw = rw_.data();
-        const double* __restrict pv_inv = pv_inv_.data();
-        const double* __restrict pw_inv = pw_inv_.data();
-        for (std::size_t p = 0; p < n; ++p) {
-          dv[p] = a * dv[p] + (b * pv_inv[p]) * rv[p];
-          dw[p] = a * dw[p] + (b * pw_inv[p]) * rw[p];
-        }
-      }
-      rho = rho_next;
-    }
-  } else if (!converged) {
-    converged = true;  // no lubricated pair anywhere: F_L = 0, nothing to solve
-  }
-  ++stats_.solves;
-  stats_.sweeps += sweeps;
-  stats_.max_sweeps = std::max(stats_.max_sweeps, sweeps);
-  if (!converged) ++stats_.unconverged;
+}
 
-  // The applied forces: the other ones plus the pairwise lubrication at the last iterate.
+bool ImplicitLubrication::residual_small(const ParticleStore& store, Reductions& reductions, double h, double tol) {
+  // r and the two maxima of the stop test, squared (the same order, no square roots).
+  const std::size_t n = store.n_owned();
+  const Vec3* __restrict v = store.v.data();
+  const Vec3* __restrict w = store.omega.data();
+  const Vec3* __restrict f = store.force.data();
+  const Vec3* __restrict t = store.torque.data();
+  const Vec3* __restrict v0 = v0_.data();
+  const Vec3* __restrict w0 = w0_.data();
+  const Vec3* __restrict fc = fc_.data();
+  const Vec3* __restrict tc = tc_.data();
+  const double* __restrict mass = mass_.data();
+  const double* __restrict inertia = inertia_.data();
+  const double* __restrict inv_mass = store.inv_mass.data();
+  const double* __restrict inv_inertia = store.inv_inertia.data();
+  const double* __restrict radius = store.radius.data();
+  Vec3* __restrict rv = rv_.data();
+  Vec3* __restrict rw = rw_.data();
+  double m0 = 0.0, m1 = 0.0;  // max |M⁻¹r|², max |x − U⁻|²
+  for (std::size_t p = 0; p < n; ++p) {
+    const double r2 = radius[p] * radius[p];
+    const Vec3 dv = v[p] - v0[p], dw = w[p] - w0[p];
+    rv[p] = h * (fc[p] + f[p]) - mass[p] * dv;
+    rw[p] = h * (tc[p] + t[p]) - inertia[p] * dw;
+    const double im = inv_mass[p], ii = inv_inertia[p];
+    m0 = std::max(m0, std::max(im * im * norm2(rv[p]), r2 * ii * ii * norm2(rw[p])));
+    m1 = std::max(m1, std::max(norm2(dv), r2 * norm2(dw)));
+  }
+  double m[2] = {m0, m1};
+  reductions.max_all(m);
+  return m[0] <= tol * tol * m[1];
+}
+
+void ImplicitLubrication::advance_iterate(ParticleStore& store) {
+  // x_{k+1} = x_k + d_k in the owned v, ω.
+  Vec3* __restrict v = store.v.data();
+  Vec3* __restrict w = store.omega.data();
+  const Vec3* __restrict dv = dv_.data();
+  const Vec3* __restrict dw = dw_.data();
+  const std::size_t n = dv_.size();
+  for (std::size_t p = 0; p < n; ++p) {
+    v[p] += dv[p];
+    w[p] += dw[p];
+  }
+}
+
+void ImplicitLubrication::first_direction(double theta) {
+  // d₀ = P⁻¹r₀/θ.
+  for (std::size_t p = 0; p < dv_.size(); ++p) {
+    dv_[p] = (pv_inv_[p] / theta) * rv_[p];
+    dw_[p] = (pw_inv_[p] / theta) * rw_[p];
+  }
+}
+
+void ImplicitLubrication::update_direction(double a, double b) {
+  // d_{k+1} = a d_k + b P⁻¹r_{k+1}.
+  Vec3* __restrict dv = dv_.data();
+  Vec3* __restrict dw = dw_.data();
+  const Vec3* __restrict rv = rv_.data();
+  const Vec3* __restrict rw = rw_.data();
+  const double* __restrict pv_inv = pv_inv_.data();
+  const double* __restrict pw_inv = pw_inv_.data();
+  const std::size_t n = dv_.size();
+  for (std::size_t p = 0; p < n; ++p) {
+    dv[p] = a * dv[p] + (b * pv_inv[p]) * rv[p];
+    dw[p] = a * dw[p] + (b * pw_inv[p]) * rw[p];
+  }
+}
+
+void ImplicitLubrication::finish(ParticleStore& store, const Box& box, const SimulationParams& params, HaloPlan& halo,
+                                 double h, PairTally* tally) {
+  // The applied forces: the other ones plus the pairwise lubrication at the last iterate; the owned v, ω back to U⁻.
+  const std::size_t n = store.n_owned();
   for (std::size_t p = 0; p < n; ++p) {
     store.force[p] = fc_[p] + store.force[p];
     store.torque[p] = tc_[p] + store.torque[p];
@@ -329,8 +378,7 @@ void ImplicitLubrication::tally_update(ParticleStore& store, const Box& box, con
     store.omega[p] = w0_[p] + (half_h * store.inv_inertia[p]) * store.torque[p];
   }
   halo.forward(store, box, velocity_fields(params.lubrication));
-  const bool tangential = params.lubrication.tangential_enabled();
-  const bool torques = tangential && lubrication_torques(params.lubrication);
+  const auto [tangential, torques] = parts_of(params.lubrication);
   std::unordered_map<PairKey, std::size_t, PairKeyHash> record_of;
   if (tally.records) {
     for (std::size_t r = 0; r < tally.records->size(); ++r)

@@ -67,10 +67,43 @@ class ImplicitLubrication {
     double gap;             ///< h (unclamped)
     double cn, ct;          ///< normal and tangential coefficients of Eq. 1 at the clamped gap
   };
+  struct Iteration {
+    std::int64_t sweeps;
+    bool converged;
+  };
+
+  // The stages of a solve, in order.
+  /// U⁻ (owned and ghost) and F_C, τ_C (owned).
+  void keep_start(const ParticleStore& store);
+  /// The lubricated pairs of the list and their coefficients at the current positions.
+  void find_pairs(const ParticleStore& store, const NeighborList& list, const LubricationParams& lubrication,
+                  bool deterministic);
+  /// The Jacobi preconditioner P (Eq. M16.2); returns the bound κ = 1/λ_min over all ranks (M16.3).
+  double precondition(ParticleStore& store, const LubricationParams& lubrication, HaloPlan& halo,
+                      Reductions& reductions, const Gather& gather, double h);
+  /// The Chebyshev semi-iteration up to the stop test (M16.4); the iterate in the owned v, ω, F_L(iterate) in
+  /// store.force/torque.
+  Iteration iterate(ParticleStore& store, const Box& box, const SimulationParams& params, HaloPlan& halo,
+                    Reductions& reductions, const Gather& gather, double h, double kappa, bool keep);
+  /// The applied forces F_C + F_L, the tally, and U⁻ back in the owned v, ω.
+  void finish(ParticleStore& store, const Box& box, const SimulationParams& params, HaloPlan& halo, double h,
+              PairTally* tally);
+
+  // The parts of the iteration.
+  void size_iteration(const ParticleStore& store);
+  /// The residual r into rv_, rw_; whether the stop test (M16.4) holds on every rank.
+  bool residual_small(const ParticleStore& store, Reductions& reductions, double h, double tol);
+  void first_direction(double theta);
+  void update_direction(double a, double b);
+  void advance_iterate(ParticleStore& store);
+
   /// F_L at the store's current velocities into store.force/torque of the owned spheres (ghost shares summed).
   void sweep(ParticleStore& store, const SimulationParams& params, HaloPlan& halo, const Gather& gather, bool keep);
   template <bool Tangential, bool Torques, bool Deterministic, bool Keep>
   void sweep_pairs(ParticleStore& store);
+  /// The per-pair results (deterministic: gathered in partner-id order) or the ghost shares (reverse exchange) added
+  /// into the owned spheres' force and torque.
+  void sum_over_owners(ParticleStore& store, HaloPlan& halo, const Gather& gather);
   void tally_update(ParticleStore& store, const Box& box, const SimulationParams& params, HaloPlan& halo, double h,
                     PairTally& tally);
 
