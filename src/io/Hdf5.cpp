@@ -220,30 +220,6 @@ void write_selection(hid_t set, const std::vector<hsize_t>& start, const std::ve
   check(H5Dwrite(set, memory_type, memory, file_space, dxpl, data), "writing " + name);
 }
 
-/// Opens a growing dataset and cuts it to its first `keep` entries along the first axis; `tail` gets the rest of
-/// its shape.
-Handle open_cut(hid_t parent, const std::string& name, hsize_t keep, std::vector<hsize_t>& tail) {
-  Handle set = open_dataset(parent, name);
-  std::vector<hsize_t> dims = shape(parent, name);
-  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer records than expected");
-  tail.assign(dims.begin() + 1, dims.end());
-  dims[0] = keep;
-  check(H5Dset_extent(set, dims.data()), "shrinking " + name);
-  return set;
-}
-
-/// A chunked dataset of shape `dims` that may grow to `max_dims`, chunks never filled in advance.
-Handle create_growing(hid_t parent, const std::string& name, hid_t type, const std::vector<hsize_t>& dims,
-                      const std::vector<hsize_t>& max_dims, const std::vector<hsize_t>& chunk) {
-  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
-                     "creating the space of " + name);
-  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
-  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
-  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
-  return Handle(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
-                "creating dataset " + name);
-}
-
 }  // namespace
 
 void write_rows(hid_t parent, const std::string& name, hid_t file_type, const std::vector<hsize_t>& dims,
@@ -317,23 +293,47 @@ double read_double_attribute(hid_t object, const std::string& name) {
   return value;
 }
 
-AppendableDataset AppendableDataset::open(hid_t parent, const std::string& name, hsize_t keep) {
-  AppendableDataset d;
-  d.name_ = name;
-  d.dataset_ = open_cut(parent, name, keep, d.record_);
-  d.records_ = keep;
-  return d;
+GrowingDataset GrowingDataset::create(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> tail,
+                                      const std::vector<hsize_t>& chunk) {
+  std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED};
+  dims.insert(dims.end(), tail.begin(), tail.end());
+  max_dims.insert(max_dims.end(), tail.begin(), tail.end());
+  const Handle space(H5Screate_simple(static_cast<int>(dims.size()), dims.data(), max_dims.data()), H5Sclose,
+                     "creating the space of " + name);
+  const Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "creating a dataset-creation property list");
+  check(H5Pset_chunk(dcpl, static_cast<int>(chunk.size()), chunk.data()), "chunking " + name);
+  check(H5Pset_fill_time(dcpl, H5D_FILL_TIME_NEVER), "setting the fill time of " + name);
+  Handle set(H5Dcreate2(parent, name.c_str(), type, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+             "creating dataset " + name);
+  return {std::move(set), std::move(tail), 0, name};
 }
 
-AppendableDataset::AppendableDataset(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record)
-    : record_(std::move(record)), name_(name) {
-  std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED}, chunk{1};
-  for (const hsize_t d : record_) {
-    dims.push_back(d);
-    max_dims.push_back(d);
-    chunk.push_back(std::max<hsize_t>(d, 1));
-  }
+GrowingDataset GrowingDataset::open(hid_t parent, const std::string& name, hsize_t keep) {
+  Handle set = open_dataset(parent, name);
+  std::vector<hsize_t> dims = h5::shape(parent, name);
+  if (dims.empty() || keep > dims[0]) throw Error("HDF5: " + name + " holds fewer records than expected");
+  std::vector<hsize_t> tail(dims.begin() + 1, dims.end());
+  dims[0] = keep;
+  check(H5Dset_extent(set, dims.data()), "shrinking " + name);
+  return {std::move(set), std::move(tail), keep, name};
+}
+
+void GrowingDataset::grow_and_write(hsize_t more, const std::vector<hsize_t>& start, const std::vector<hsize_t>& count,
+                                    const void* data, hid_t memory_type) {
+  std::vector<hsize_t> dims{length + more};
+  dims.insert(dims.end(), tail.begin(), tail.end());
+  check(H5Dset_extent(dataset, dims.data()), "extending " + name);
+  std::vector<hsize_t> block_start(dims.size(), 0), block_count(dims);
+  std::copy(start.begin(), start.end(), block_start.begin());
+  std::copy(count.begin(), count.end(), block_count.begin());
+  write_selection(dataset, block_start, block_count, data, memory_type, name);
+  length += more;
+}
+
+AppendableDataset::AppendableDataset(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> record) {
   // One record per chunk, its first axis cut so that a chunk stays near 1 MiB.
+  std::vector<hsize_t> chunk{1};
+  for (const hsize_t d : record) chunk.push_back(std::max<hsize_t>(d, 1));
   const hsize_t element = H5Tget_size(type);
   if (chunk.size() > 1) {
     const hsize_t rest = std::accumulate(chunk.begin() + 2, chunk.end(), hsize_t{1}, std::multiplies<>());
@@ -342,56 +342,35 @@ AppendableDataset::AppendableDataset(hid_t parent, const std::string& name, hid_
   } else {
     chunk[0] = std::max<hsize_t>(1, 4096 / element);  // scalar series: a few thousand records per chunk
   }
-  dataset_ = create_growing(parent, name, type, dims, max_dims, chunk);
+  set_ = GrowingDataset::create(parent, name, type, std::move(record), chunk);
+}
+
+AppendableDataset AppendableDataset::open(hid_t parent, const std::string& name, hsize_t keep) {
+  return AppendableDataset(GrowingDataset::open(parent, name, keep));
 }
 
 void AppendableDataset::append(const void* data, hsize_t row_begin, hsize_t rows, hid_t memory_type) {
-  std::vector<hsize_t> dims{records_ + 1};
-  dims.insert(dims.end(), record_.begin(), record_.end());
-  check(H5Dset_extent(dataset_, dims.data()), "extending " + name_);
-  std::vector<hsize_t> start(dims.size(), 0), count(dims);
-  start[0] = records_;
-  count[0] = 1;
-  if (record_.empty()) {
-    count[0] = rows;  // a scalar record: written by the rank that has it
-  } else {
-    start[1] = row_begin;
-    count[1] = rows;
-  }
-  write_selection(dataset_, start, count, data, memory_type, name_);
-  ++records_;
+  if (set_.tail.empty())  // a scalar record: written by the rank that has it
+    set_.grow_and_write(1, {set_.length}, {rows}, data, memory_type);
+  else
+    set_.grow_and_write(1, {set_.length, row_begin}, {1, rows}, data, memory_type);
 }
 
-GrowingRows::GrowingRows(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> row)
-    : row_(std::move(row)), name_(name) {
-  std::vector<hsize_t> dims{0}, max_dims{H5S_UNLIMITED};
-  dims.insert(dims.end(), row_.begin(), row_.end());
-  max_dims.insert(max_dims.end(), row_.begin(), row_.end());
+GrowingRows::GrowingRows(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> row) {
   const hsize_t row_bytes =
-      H5Tget_size(type) * std::accumulate(row_.begin(), row_.end(), hsize_t{1}, std::multiplies<>());
-  std::vector<hsize_t> chunk(dims);
-  chunk[0] = std::max<hsize_t>(1, (hsize_t{1} << 20) / row_bytes);
-  dataset_ = create_growing(parent, name, type, dims, max_dims, chunk);
+      H5Tget_size(type) * std::accumulate(row.begin(), row.end(), hsize_t{1}, std::multiplies<>());
+  std::vector<hsize_t> chunk{std::max<hsize_t>(1, (hsize_t{1} << 20) / row_bytes)};
+  chunk.insert(chunk.end(), row.begin(), row.end());
+  set_ = GrowingDataset::create(parent, name, type, std::move(row), chunk);
 }
 
 GrowingRows GrowingRows::open(hid_t parent, const std::string& name, hsize_t keep) {
-  GrowingRows d;
-  d.name_ = name;
-  d.dataset_ = open_cut(parent, name, keep, d.row_);
-  d.rows_ = keep;
-  return d;
+  return GrowingRows(GrowingDataset::open(parent, name, keep));
 }
 
 void GrowingRows::append(const void* data, hsize_t offset, hsize_t rows, hsize_t total, hid_t memory_type) {
   if (total == 0) return;  // every rank knows the total: all skip together
-  std::vector<hsize_t> dims{rows_ + total};
-  dims.insert(dims.end(), row_.begin(), row_.end());
-  check(H5Dset_extent(dataset_, dims.data()), "extending " + name_);
-  std::vector<hsize_t> start(dims.size(), 0), count(dims);
-  start[0] = rows_ + offset;
-  count[0] = rows;
-  write_selection(dataset_, start, count, data, memory_type, name_);
-  rows_ += total;
+  set_.grow_and_write(total, {set_.length + offset}, {rows}, data, memory_type);
 }
 
 }  // namespace rheodem::io::h5

@@ -14,6 +14,7 @@
 #include <span>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace rheodem::io::h5 {
@@ -105,6 +106,25 @@ void read_rows(hid_t parent, const std::string& name, hsize_t row_begin, hsize_t
 std::int64_t read_int_attribute(hid_t object, const std::string& name);
 double read_double_attribute(hid_t object, const std::string& name);
 
+/// What AppendableDataset and GrowingRows share: a chunked dataset growing along its first axis, the rest of its
+/// shape (`tail`) fixed.
+struct GrowingDataset {
+  Handle dataset;
+  std::vector<hsize_t> tail;
+  hsize_t length = 0;  ///< along the first axis
+  std::string name;
+
+  /// Creates it empty, chunked `chunk`.
+  static GrowingDataset create(hid_t parent, const std::string& name, hid_t type, std::vector<hsize_t> tail,
+                               const std::vector<hsize_t>& chunk);
+  /// Opens an existing one, keeping its first `keep` entries along the first axis (dropping later ones).
+  static GrowingDataset open(hid_t parent, const std::string& name, hsize_t keep);
+  /// Collective: grows it by `more` entries and writes the block of `count` entries at `start` along its leading
+  /// axes (all of the axes after them) from `data`; a rank with an empty block only takes part.
+  void grow_and_write(hsize_t more, const std::vector<hsize_t>& start, const std::vector<hsize_t>& count,
+                      const void* data, hid_t memory_type);
+};
+
 /// A dataset growing along its first axis by whole records, each record of shape `record` (e.g. {N, 3} for one
 /// frame of positions, {} for one scalar). Chunked one record (capped at ~1 MiB) at a time.
 class AppendableDataset {
@@ -116,15 +136,13 @@ class AppendableDataset {
   /// axis (all of it for records without axes: then only the rank with rows > 0 writes), from `data` (row-major,
   /// rows × the rest of the record).
   void append(const void* data, hsize_t row_begin, hsize_t rows, hid_t memory_type);
-  hsize_t records() const { return records_; }
+  hsize_t records() const { return set_.length; }
   /// Opens an existing dataset made by the constructor, keeping its first `keep` records (dropping later ones).
   static AppendableDataset open(hid_t parent, const std::string& name, hsize_t keep);
 
  private:
-  Handle dataset_;
-  std::vector<hsize_t> record_;
-  hsize_t records_ = 0;
-  std::string name_;
+  explicit AppendableDataset(GrowingDataset set) : set_(std::move(set)) {}
+  GrowingDataset set_;
 };
 
 /// A dataset of rows of shape `row` (e.g. {3}) growing along its first axis by any number of rows at a time,
@@ -139,13 +157,11 @@ class GrowingRows {
   /// Collective: grows by `total` rows, of which this rank writes `rows` at `offset` (relative to the start of
   /// this append) from `data`.
   void append(const void* data, hsize_t offset, hsize_t rows, hsize_t total, hid_t memory_type);
-  hsize_t rows() const { return rows_; }
+  hsize_t rows() const { return set_.length; }
 
  private:
-  Handle dataset_;
-  std::vector<hsize_t> row_;
-  hsize_t rows_ = 0;
-  std::string name_;
+  explicit GrowingRows(GrowingDataset set) : set_(std::move(set)) {}
+  GrowingDataset set_;
 };
 
 }  // namespace rheodem::io::h5
