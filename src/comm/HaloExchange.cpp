@@ -20,6 +20,27 @@ constexpr core::FieldSet kHaloBuildFields = core::fields_of(core::kHaloBuild);
 constexpr core::FieldSet kReverseFields = core::fields_of(core::kReverse);
 constexpr core::FieldSet kPositionBit = core::field_bit("x"), kVelocityBit = core::field_bit("v");
 static_assert((kHaloBuildFields & core::field_bit("image")) == 0, "a ghost's image is the plan's, not its source's");
+
+// Posts the receive into recv[q], resized to bytes(q), from every link to another rank (a rank's own images need no
+// message); appends the requests.
+template <class Bytes>
+void post_receives(MPI_Comm comm, int rank, const std::vector<HaloLink>& links,
+                   std::vector<std::vector<std::byte>>& recv, Bytes bytes, int tag,
+                   std::vector<MPI_Request>& requests) {
+  for (std::size_t q = 0; q < links.size(); ++q) {
+    if (links[q].rank == rank) continue;
+    recv[q].resize(bytes(q));
+    requests.emplace_back();
+    MPI_Irecv(recv[q].data(), static_cast<int>(recv[q].size()), MPI_BYTE, links[q].rank, tag, comm, &requests.back());
+  }
+}
+
+// Posts the send of `buffer` to the link's rank; appends the request.
+void post_send(MPI_Comm comm, const HaloLink& link, const std::vector<std::byte>& buffer, int tag,
+               std::vector<MPI_Request>& requests) {
+  requests.emplace_back();
+  MPI_Isend(buffer.data(), static_cast<int>(buffer.size()), MPI_BYTE, link.rank, tag, comm, &requests.back());
+}
 }  // namespace
 
 HaloExchange::HaloExchange(MPI_Comm comm, const DomainDecomposition& decomposition)
@@ -197,26 +218,20 @@ void HaloExchange::begin_forward(core::ParticleStore& store, const core::Box& bo
   forward_fields_ = fields;
   const std::size_t per_ghost = core::bytes_per_particle(fields);
   pending_.clear();
+  post_receives(
+      comm_, rank_, links_, recv_buffer_, [&](std::size_t q) { return links_[q].import_count * per_ghost; },
+      kTagForward, pending_);
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const HaloLink& link = links_[q];
     if (link.rank == rank_) {  // periodic self-images: direct copies, no buffers
       copy_self_images(store, box, fields, link);
       continue;
     }
-    recv_buffer_[q].resize(link.import_count * per_ghost);
-    pending_.emplace_back();
-    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_BYTE, link.rank, kTagForward, comm_,
-              &pending_.back());
-  }
-  for (std::size_t q = 0; q < links_.size(); ++q) {
-    const HaloLink& link = links_[q];
-    if (link.rank == rank_) continue;
     auto& b = send_buffer_[q];
     b.resize(link.export_index.size() * per_ghost);
     core::pack_fields(
         store, fields, link.export_index.size(), [&](std::size_t m) { return link.export_index[m]; }, b.data());
-    pending_.emplace_back();
-    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_BYTE, link.rank, kTagForward, comm_, &pending_.back());
+    post_send(comm_, link, b, kTagForward, pending_);
   }
 }
 
@@ -246,14 +261,9 @@ void HaloExchange::reverse(core::ParticleStore& store) {
 void HaloExchange::begin_reverse(core::ParticleStore& store) {
   constexpr std::size_t per_ghost = core::bytes_per_particle(kReverseFields);
   pending_.clear();
-  for (std::size_t q = 0; q < links_.size(); ++q) {
-    const HaloLink& link = links_[q];
-    if (link.rank == rank_) continue;
-    recv_buffer_[q].resize(link.export_index.size() * per_ghost);
-    pending_.emplace_back();
-    MPI_Irecv(recv_buffer_[q].data(), static_cast<int>(recv_buffer_[q].size()), MPI_BYTE, link.rank, kTagReverse, comm_,
-              &pending_.back());
-  }
+  post_receives(
+      comm_, rank_, links_, recv_buffer_, [&](std::size_t q) { return links_[q].export_index.size() * per_ghost; },
+      kTagReverse, pending_);
   for (std::size_t q = 0; q < links_.size(); ++q) {
     const HaloLink& link = links_[q];
     if (link.rank == rank_) continue;
@@ -262,8 +272,7 @@ void HaloExchange::begin_reverse(core::ParticleStore& store) {
     const std::size_t first = store.n_owned() + link.import_begin;
     core::pack_fields(
         store, kReverseFields, link.import_count, [&](std::size_t m) { return first + m; }, b.data());
-    pending_.emplace_back();
-    MPI_Isend(b.data(), static_cast<int>(b.size()), MPI_BYTE, link.rank, kTagReverse, comm_, &pending_.back());
+    post_send(comm_, link, b, kTagReverse, pending_);
   }
 }
 
@@ -290,17 +299,10 @@ void exchange_on_links(MPI_Comm comm, int rank, const std::vector<HaloLink>& lin
                        const std::vector<std::size_t>& incoming, int tag) {
   std::vector<MPI_Request> requests;
   requests.reserve(2 * links.size());
-  for (std::size_t q = 0; q < links.size(); ++q) {
-    if (links[q].rank == rank) continue;  // nothing of this kind goes to a rank's own images
-    recv[q].resize(incoming[q]);
-    requests.emplace_back();
-    MPI_Irecv(recv[q].data(), static_cast<int>(incoming[q]), MPI_BYTE, links[q].rank, tag, comm, &requests.back());
-  }
-  for (std::size_t q = 0; q < links.size(); ++q) {
-    if (links[q].rank == rank) continue;
-    requests.emplace_back();
-    MPI_Isend(send[q].data(), static_cast<int>(send[q].size()), MPI_BYTE, links[q].rank, tag, comm, &requests.back());
-  }
+  post_receives(
+      comm, rank, links, recv, [&](std::size_t q) { return incoming[q]; }, tag, requests);
+  for (std::size_t q = 0; q < links.size(); ++q)
+    if (links[q].rank != rank) post_send(comm, links[q], send[q], tag, requests);
   MPI_Waitall(static_cast<int>(requests.size()), requests.data(), MPI_STATUSES_IGNORE);
 }
 
