@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <initializer_list>
 #include <limits>
 #include <ostream>
 #include <string>
@@ -198,21 +199,29 @@ void h5_fabric(hid_t out, const analysis::FabricStatistics& fabric) {
   write_doubles(g, "stderr", errors, {2, 3, 3});
 }
 
+/// A named series of numbers, one dataset of its own length.
+struct Series {
+  const char* name;
+  const std::vector<double>& values;
+};
+
+/// A group of 1-D datasets, one per series.
+h5::Handle h5_series(hid_t out, const char* group, std::initializer_list<Series> series) {
+  h5::Handle g = h5::create_group(out, group);
+  for (const Series& s : series) write_doubles(g, s.name, s.values, {s.values.size()});
+  return g;
+}
+
 void h5_radial(hid_t out, const analysis::RadialProfiles& radial) {
-  const h5::Handle g = h5::create_group(out, "radial");
-  const std::size_t bins = radial.theta.size();
-  write_doubles(g, "theta", radial.theta, {bins});
-  write_doubles(g, "contact_force", radial.contact_force, {bins});
-  write_doubles(g, "lubrication_force", radial.lubrication_force, {bins});
-  write_doubles(g, "relative_velocity", radial.relative_velocity, {bins});
+  h5_series(out, "radial",
+            {{"theta", radial.theta},
+             {"contact_force", radial.contact_force},
+             {"lubrication_force", radial.lubrication_force},
+             {"relative_velocity", radial.relative_velocity}});
 }
 
 void h5_correlation(hid_t out, const analysis::CorrelationResult& c) {
-  const h5::Handle g = h5::create_group(out, "correlation");
-  const std::size_t r_bins = c.r.size();
-  write_doubles(g, "r", c.r, {r_bins});
-  write_doubles(g, "c", c.c, {r_bins});
-  write_doubles(g, "pairs", c.pairs, {r_bins});
+  const h5::Handle g = h5_series(out, "correlation", {{"r", c.r}, {"c", c.c}, {"pairs", c.pairs}});
   if (!c.fit) return;
   h5::write_attribute(g, "xi", c.fit->xi);
   h5::write_attribute(g, "xi_stderr", c.fit->xi_error);
@@ -223,11 +232,11 @@ void h5_correlation(hid_t out, const analysis::CorrelationResult& c) {
 }
 
 void h5_stress(hid_t out, const analysis::StressContributions& s) {
-  const h5::Handle g = h5::create_group(out, "stress");
-  write_doubles(g, "strain", s.strain, {s.strain.size()});
-  write_doubles(g, "sigma_xy", s.sigma_xy, {s.sigma_xy.size()});
-  write_doubles(g, "contact_fraction", s.contact_fraction, {s.contact_fraction.size()});
-  write_doubles(g, "fluid_fraction", s.fluid_fraction, {s.fluid_fraction.size()});
+  h5_series(out, "stress",
+            {{"strain", s.strain},
+             {"sigma_xy", s.sigma_xy},
+             {"contact_fraction", s.contact_fraction},
+             {"fluid_fraction", s.fluid_fraction}});
 }
 
 /// analysis.h5 at `path`: every result with its provenance.
