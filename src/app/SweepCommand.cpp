@@ -2,15 +2,14 @@
 
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
-#include <sstream>
 
 #include "app/CampaignRunner.hpp"
 #include "app/CampaignStatus.hpp"
 #include "io/Manifest.hpp"
 #include "io/Scene.hpp"
 #include "io/Sweep.hpp"
+#include "io/TextFile.hpp"
 
 namespace rheodem::app {
 
@@ -29,20 +28,13 @@ void refuse_mpi_launch() {
   }
 }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
 /// Expands the sweep file into `dir` and says what changed.
 void expand(const std::string& sweep_file, const fs::path& dir) {
   const io::SweepSpec spec = io::parse_sweep(sweep_file);
   const std::vector<io::SweepRun> runs = io::expand_sweep(spec);  // every check, before anything is written
   if (fs::exists(dir) && !fs::is_directory(dir))
     throw io::SceneError("--out " + dir.string() + " exists and is not a directory");
-  const io::CampaignUpdate update = io::write_campaign(dir, spec, runs, read_text(sweep_file));
+  const io::CampaignUpdate update = io::write_campaign(dir, spec, runs, io::read_text(sweep_file).value_or(""));
   const std::size_t points = runs.empty() ? 0 : runs.back().point + 1;
   std::cout << "rheodem sweep: " << runs.size() << " runs (" << points << " state points x "
             << std::max<std::size_t>(1, spec.seeds.size()) << " realisation(s)) in " << dir.string() << "; "

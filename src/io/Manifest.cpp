@@ -5,8 +5,8 @@
 #include <set>
 #include <sstream>
 
-#include "io/AtomicFile.hpp"
 #include "io/Scene.hpp"
+#include "io/TextFile.hpp"
 
 namespace rheodem::io {
 
@@ -14,19 +14,6 @@ namespace {
 
 namespace fs = std::filesystem;
 using Json = nlohmann::ordered_json;
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-void write_text(const fs::path& p, const std::string& text) {
-  AtomicFile file(p.string());
-  file.stream() << text;
-  file.commit();
-}
 
 Json value_json(const SweepValue& v) {
   if (v.number) return *v.number;

@@ -1,24 +1,17 @@
 #include "io/ModelParamsFile.hpp"
 
 #include <cmath>
-#include <fstream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <toml.hpp>
 
 #include "io/Scene.hpp"
+#include "io/TextFile.hpp"
 
 namespace rheodem::io {
 
 namespace {
-
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw SceneError(path + ": cannot read the model parameter file");
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
 
 using Json = nlohmann::ordered_json;
 
@@ -125,7 +118,9 @@ void set_model_param(analysis::ModelParams& params, const std::string& name, dou
 }
 
 analysis::ModelParams read_model_params(const std::string& path, analysis::ModelParams base) {
-  const std::string text = read_text(path);
+  const std::optional<std::string> file = read_text(path);
+  if (!file) throw SceneError(path + ": cannot read the model parameter file");
+  const std::string& text = *file;
   const auto first = text.find_first_not_of(" \t\r\n");
   if (first != std::string::npos && text[first] == '{') return from_json(path, text, base);
   return from_toml(path, text, base);
