@@ -79,28 +79,17 @@ class Parser {
     return n;
   }
 
-  NodePtr expr() {
-    NodePtr left = term();
+  /// A left-associative level of the grammar: operands from `operand` joined by the operators `a` and `b`.
+  NodePtr left_associative(char a, char b, NodePtr (Parser::*operand)()) {
+    NodePtr left = (this->*operand)();
     for (;;) {
-      if (accept('+'))
-        left = binary('+', left, term());
-      else if (accept('-'))
-        left = binary('-', left, term());
-      else
-        return left;
+      const char op = accept(a) ? a : accept(b) ? b : '\0';
+      if (op == '\0') return left;
+      left = binary(op, left, (this->*operand)());
     }
   }
-  NodePtr term() {
-    NodePtr left = unary();
-    for (;;) {
-      if (accept('*'))
-        left = binary('*', left, unary());
-      else if (accept('/'))
-        left = binary('/', left, unary());
-      else
-        return left;
-    }
-  }
+  NodePtr expr() { return left_associative('+', '-', &Parser::term); }
+  NodePtr term() { return left_associative('*', '/', &Parser::unary); }
   NodePtr unary() {
     if (accept('+')) return unary();
     if (accept('-')) {
