@@ -18,44 +18,46 @@ namespace rheodem::io {
 template <class T>
 struct StoredElement;
 
-template <>
-struct StoredElement<core::Vec3> {
-  using Number = double;
+/// A scalar element is its own one number.
+template <class T>
+struct ScalarElement {
+  using Number = T;
+  static constexpr std::size_t kWidth = 1;
+  static void put(T v, Number* out) { out[0] = v; }
+  static T get(const Number* in) { return in[0]; }
+};
+
+/// A vector element (x, y, z) is three numbers of type N.
+template <class V, class N>
+struct VectorElement {
+  using Number = N;
   static constexpr std::size_t kWidth = 3;
-  static hid_t file_type() { return H5T_IEEE_F64LE; }
-  static hid_t memory_type() { return H5T_NATIVE_DOUBLE; }
-  static void put(const core::Vec3& v, Number* out) { out[0] = v.x, out[1] = v.y, out[2] = v.z; }
-  static core::Vec3 get(const Number* in) { return {in[0], in[1], in[2]}; }
+  static void put(const V& v, Number* out) { out[0] = v.x, out[1] = v.y, out[2] = v.z; }
+  static V get(const Number* in) { return {in[0], in[1], in[2]}; }
 };
 
 template <>
-struct StoredElement<double> {
-  using Number = double;
-  static constexpr std::size_t kWidth = 1;
+struct StoredElement<double> : ScalarElement<double> {
   static hid_t file_type() { return H5T_IEEE_F64LE; }
   static hid_t memory_type() { return H5T_NATIVE_DOUBLE; }
-  static void put(double v, Number* out) { out[0] = v; }
-  static double get(const Number* in) { return in[0]; }
 };
 
 template <>
-struct StoredElement<std::int64_t> {
-  using Number = std::int64_t;
-  static constexpr std::size_t kWidth = 1;
+struct StoredElement<std::int64_t> : ScalarElement<std::int64_t> {
   static hid_t file_type() { return H5T_STD_I64LE; }
   static hid_t memory_type() { return H5T_NATIVE_INT64; }
-  static void put(std::int64_t v, Number* out) { out[0] = v; }
-  static std::int64_t get(const Number* in) { return in[0]; }
 };
 
 template <>
-struct StoredElement<core::Int3> {
-  using Number = std::int32_t;
-  static constexpr std::size_t kWidth = 3;
+struct StoredElement<core::Vec3> : VectorElement<core::Vec3, double> {
+  static hid_t file_type() { return H5T_IEEE_F64LE; }
+  static hid_t memory_type() { return H5T_NATIVE_DOUBLE; }
+};
+
+template <>
+struct StoredElement<core::Int3> : VectorElement<core::Int3, std::int32_t> {
   static hid_t file_type() { return H5T_STD_I32LE; }
   static hid_t memory_type() { return H5T_NATIVE_INT32; }
-  static void put(const core::Int3& v, Number* out) { out[0] = v.x, out[1] = v.y, out[2] = v.z; }
-  static core::Int3 get(const Number* in) { return {in[0], in[1], in[2]}; }
 };
 
 /// The storage of a row of kParticleFields.
