@@ -324,7 +324,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
                  const PairSweep& sweep, HistoryUpdate history_update) {
   using T = Terms<Lubrication, TangentialLubrication, Friction, Tally, Deterministic, Split>;
   // The outer cut-off, relative to r_i + r_j, cannot exceed 1 + h_out/2 since d_ij ≤ (r_i + r_j)/2.
-  const double reach = Lubrication ? 1.0 + 0.5 * params.fluid.h_outer : 1.0;
+  const double reach = Lubrication ? 1.0 + 0.5 * params.lubrication.h_outer : 1.0;
   const KernelState s{store.x.data(),
                       store.v.data(),
                       store.omega.data(),
@@ -338,7 +338,7 @@ void pair_kernel(ParticleStore& store, const NeighborList& list, std::vector<Vec
                       &store,
                       tally,
                       params.contact,
-                      params.fluid,
+                      params.lubrication,
                       history_update == HistoryUpdate::Advance ? params.dt : 0.0,
                       reach * reach};
   KernelSums sums;
