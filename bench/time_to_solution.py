@@ -37,7 +37,8 @@ import bench_speed as bs  # noqa: E402
 
 
 def rheodem_step(args, state, lengths, strain, eta, integration, steps, work, dt=None):
-    """One timed rheodem run from the state at the automatic dt (or dt): (seconds per step, dt, summary)."""
+    """One timed rheodem run from the state at the automatic dt (or dt): (seconds per step, dt, summary); None
+    when a run at a given dt stops (exit 3: its energy balance or stability check)."""
     sets = [f"initial.file={state}", f"box.lengths=[{lengths[0]!r},{lengths[1]!r},{lengths[2]!r}]",
             f"box.strain={strain!r}", f"fluid.eta_hat={eta!r}", f"shear.gammadot_hat={args.gammadot_hat!r}",
             f"fluid.integration={integration}", f"run.steps={steps}", "run.sample_every=50"]
@@ -45,6 +46,14 @@ def rheodem_step(args, state, lengths, strain, eta, integration, steps, work, dt
         sets.append(f"run.dt={dt!r}")
     out = os.path.join(work, "timed")
     shutil.rmtree(out, ignore_errors=True)
+    if dt is not None:
+        cmd = [args.rheodem, "run", os.path.join(HERE, "bench-base.toml"), "--out", out, "--overwrite", "--set",
+               "run.progress_seconds=0"] + [a for kv in sets for a in ("--set", kv)]
+        if subprocess.run(cmd, capture_output=True, text=True).returncode != 0:
+            return None
+        with open(os.path.join(out, "summary.json")) as f:
+            s = json.load(f)
+        return s["N"] / s["particle_steps_per_second"], s["dt"], s
     s = bs.rheodem(args.rheodem, os.path.join(HERE, "bench-base.toml"), sets, out)
     return s["N"] / s["particle_steps_per_second"], s["dt"], s
 
@@ -193,11 +202,20 @@ def main():
                     t, dt, s = rheodem_step(args, state, lengths, strain, eta, integration, args.steps, work)
                     if integration not in best or t < best[integration][0]:
                         best[integration] = (t, dt, s.get("time_step", {}).get("implicit_sweeps_mean"))
-                if dt_r_accurate:
-                    t, dt, _ = rheodem_step(args, state, lengths, strain, eta, "explicit", args.steps, work,
-                                            dt_r_accurate)
-                    if "explicit_trial" not in best or t < best["explicit_trial"][0]:
-                        best["explicit_trial"] = (t, dt, None)
+                # the trial step must also pass a timed run of --steps (longer: rheodem's energy balance may stop
+                # it); else the next smaller trial step that was within the tolerance
+                while dt_r_accurate:
+                    timed = rheodem_step(args, state, lengths, strain, eta, "explicit", args.steps, work,
+                                         dt_r_accurate)
+                    if timed is not None:
+                        t, dt, _ = timed
+                        if "explicit_trial" not in best or t < best["explicit_trial"][0]:
+                            best["explicit_trial"] = (t, dt, None)
+                        break
+                    log(f"    rheodem dt {dt_r_accurate:.4g}: stopped in a run of {args.steps} steps")
+                    smaller = [d for d, ok, _, q in r_trials
+                               if d < dt_r_accurate and ok and q is not None and abs(q - 1) <= args.tolerance]
+                    dt_r_accurate = max(smaller) if smaller else None
                 for key, dt in lammps_dts.items():
                     r = lammps_run(args, state, lengths, strain, eta, dt, args.steps, work) if dt else None
                     if r is not None:
