@@ -4,7 +4,7 @@ automatic steps) against LAMMPS at the largest step at which it stays stable, me
 
 For each (phi, eta_hat) it prepares a sheared state as bench_speed.py does (N spheres, strain --prep-strain at
 eta_hat = 2.15e-3), then on that state:
-  * rheodem with `fluid.integration = "explicit"` and `"implicit"` at the automatic dt (docs/model.md §M9, §M16):
+  * rheodem with `fluid.integration = "explicit"` and `"implicit"` at the automatic dt (docs/model.md §M8, §M16):
     the time per step, the dt, hence the wall time per unit strain = t_step / (gammadot_hat dt);
   * LAMMPS (bench/lammps/lammps_compare.py: gran/hooke/history + lubricate/poly, fix deform remap v): dt is
     doubled from rheodem's explicit automatic step until a trial over the strain --trial-strain fails, then
