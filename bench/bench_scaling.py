@@ -28,7 +28,7 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
 
 
 def rheodem(args, ranks, scene, sets, out):
-    cmd = ["mpiexec", "-n", str(ranks), args.rheodem, "run", scene, "--out", out, "--set", "run.progress_seconds=0"]
+    cmd = ["mpiexec", "-n", str(ranks), args.rheodem, "run", scene, "--out", out, "--overwrite", "--set", "run.progress_seconds=0"]
     for s in sets:
         cmd += ["--set", s]
     r = subprocess.run(cmd, capture_output=True, text=True, env=ENV)
