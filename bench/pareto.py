@@ -3,7 +3,7 @@
 
   /usr/bin/python3 bench/pareto.py [--rheodem BIN] [--out DIR] [--regimes viscous,inertial,quasistatic,
       intermediate,soft-viscous] [--seeds 6] [--regime-seeds inertial=24,...] [--count 1000] [--workers 2]
-      [--variants dt,skin,cadence,cutoff] [--update] [--prep 1.0] [--run 2.0] [--discard 0.5] [--reference-factor 0.25]
+      [--variants dt,skin,cadence,cutoff] [--dt-factors 0.5,1,2,4] [--update] [--prep 1.0] [--run 2.0] [--discard 0.5] [--reference-factor 0.25]
 
 For each regime's state point (REGIMES below, N = --count) and each seed, one preparation run shears a fresh packing
 to a strain of PREP (the start-up transient), and every variant then continues from that same state for a strain
@@ -251,7 +251,7 @@ def figure(tables, path):
 
 
 def main():
-    global PREP, RUN, DISCARD, REFERENCE_FACTOR
+    global PREP, RUN, DISCARD, REFERENCE_FACTOR, DT_FACTORS
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "accuracy"))
@@ -266,8 +266,14 @@ def main():
     ap.add_argument("--run", type=float, default=RUN)
     ap.add_argument("--discard", type=float, default=DISCARD)
     ap.add_argument("--reference-factor", type=float, default=REFERENCE_FACTOR)
+    ap.add_argument("--dt-factors", default=",".join(f"{f:g}" for f in DT_FACTORS),
+                    help="the factors of the 'dt' variants (default 0.5,1,2,4)")
     ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args()
+    try:
+        DT_FACTORS = tuple(float(f) for f in args.dt_factors.split(","))
+    except ValueError:
+        sys.exit(f"pareto.py: --dt-factors: '{args.dt_factors}' is not a comma-separated list of numbers")
     PREP, RUN, DISCARD, REFERENCE_FACTOR = args.prep, args.run, args.discard, args.reference_factor
     regimes = args.regimes.split(",")
     if any(r not in REGIMES for r in regimes):
