@@ -36,25 +36,31 @@ sys.path.insert(0, HERE)
 import bench_speed as bs  # noqa: E402
 
 
-def rheodem_step(args, state, lengths, strain, eta, integration, steps, work, dt=None):
-    """One timed rheodem run from the state at the automatic dt (or dt): (seconds per step, dt, summary); None
-    when a run at a given dt stops (exit 3: its energy balance or stability check)."""
+def rheodem_run(args, state, lengths, strain, eta, extra, out):
+    """One rheodem run continuing the state with the settings extra: its summary, or None when it stopped (e.g.
+    exit 3: unstable or its energy balance off, docs/model.md §M15)."""
     sets = [f"initial.file={state}", f"box.lengths=[{lengths[0]!r},{lengths[1]!r},{lengths[2]!r}]",
             f"box.strain={strain!r}", f"fluid.eta_hat={eta!r}", f"shear.gammadot_hat={args.gammadot_hat!r}",
-            f"fluid.integration={integration}", f"run.steps={steps}", "run.sample_every=50"]
+            "run.progress_seconds=0"] + list(extra)
+    cmd = [args.rheodem, "run", os.path.join(HERE, "bench-base.toml"), "--out", out, "--overwrite"]
+    cmd += [a for kv in sets for a in ("--set", kv)]
+    if subprocess.run(cmd, capture_output=True, text=True).returncode != 0:
+        return None
+    with open(os.path.join(out, "summary.json")) as f:
+        return json.load(f)
+
+
+def rheodem_step(args, state, lengths, strain, eta, integration, steps, work, dt=None):
+    """One timed rheodem run from the state at the automatic dt (or dt): (seconds per step, dt, summary); None
+    when a run at a given dt stops. A run at the automatic step must not stop: that ends the benchmark."""
+    extra = [f"fluid.integration={integration}", f"run.steps={steps}", "run.sample_every=50"]
     if dt is not None:
-        sets.append(f"run.dt={dt!r}")
-    out = os.path.join(work, "timed")
-    shutil.rmtree(out, ignore_errors=True)
-    if dt is not None:
-        cmd = [args.rheodem, "run", os.path.join(HERE, "bench-base.toml"), "--out", out, "--overwrite", "--set",
-               "run.progress_seconds=0"] + [a for kv in sets for a in ("--set", kv)]
-        if subprocess.run(cmd, capture_output=True, text=True).returncode != 0:
+        extra.append(f"run.dt={dt!r}")
+    s = rheodem_run(args, state, lengths, strain, eta, extra, os.path.join(work, "timed"))
+    if s is None:
+        if dt is not None:
             return None
-        with open(os.path.join(out, "summary.json")) as f:
-            s = json.load(f)
-        return s["N"] / s["particle_steps_per_second"], s["dt"], s
-    s = bs.rheodem(args.rheodem, os.path.join(HERE, "bench-base.toml"), sets, out)
+        sys.exit(f"time_to_solution.py: rheodem stopped at its automatic step ({integration}, eta_hat {eta:g})")
     return s["N"] / s["particle_steps_per_second"], s["dt"], s
 
 
@@ -75,19 +81,10 @@ def lammps_run(args, state, lengths, strain, eta, dt, steps, work):
 
 
 def rheodem_trial(args, state, lengths, strain, eta, dt, steps, work):
-    """The mean pressure of one explicit rheodem run at a given dt, None when it stopped (e.g. exit 3: unstable or
-    its energy balance off, docs/model.md §M15)."""
-    sets = [f"initial.file={state}", f"box.lengths=[{lengths[0]!r},{lengths[1]!r},{lengths[2]!r}]",
-            f"box.strain={strain!r}", f"fluid.eta_hat={eta!r}", f"shear.gammadot_hat={args.gammadot_hat!r}",
-            f"run.dt={dt!r}", f"run.steps={steps}", "run.sample_every=10"]
-    out = os.path.join(work, "trial")
-    cmd = [args.rheodem, "run", os.path.join(HERE, "bench-base.toml"), "--out", out, "--overwrite", "--set",
-           "run.progress_seconds=0"] + [a for kv in sets for a in ("--set", kv)]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    if r.returncode != 0:
-        return None
-    with open(os.path.join(out, "summary.json")) as f:
-        return json.load(f)["pressure"]["mean"]
+    """The mean pressure of one explicit rheodem run at a given dt, None when it stopped."""
+    s = rheodem_run(args, state, lengths, strain, eta, [f"run.dt={dt!r}", f"run.steps={steps}", "run.sample_every=10"],
+                    os.path.join(work, "trial"))
+    return s["pressure"]["mean"] if s else None
 
 
 def stable(p, reference_pressure, who="LAMMPS"):

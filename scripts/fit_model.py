@@ -330,13 +330,19 @@ DIVERGENCE_SETS = {  # name -> (term that must carry P, scaled pressure, side, p
 }
 
 
+def scaled_pressures(data):
+    """The pressure of each set of Fig. 7 scaled by its regime's rate law: viscous P/(eta_hat gammadot_hat),
+    inertial P/gammadot_hat^2, quasistatic P."""
+    return {"viscous": data.P / (data.eta * data.rate), "inertial": data.P / data.rate ** 2, "quasistatic": data.P}
+
+
 def divergence_sets(data, params, purity, hard_rate):
     """The points of each set of Fig. 7 (see DIVERGENCE_SETS) as (phi, scaled P, relative error): hard particles
     (gammadot_hat <= hard_rate) only, since a soft point's P carries the soft terms' share whatever the purity."""
     terms = rm.pressure_terms(data.phi, data.rate, data.eta, params)
     shares = rm.term_shares(terms)
     regime = rm.classify(data.phi, data.rate, data.eta, params, terms)
-    scaled = {"viscous": data.P / (data.eta * data.rate), "inertial": data.P / data.rate ** 2, "quasistatic": data.P}
+    scaled = scaled_pressures(data)
     sets = {}
     for name, (term, _, _, _) in DIVERGENCE_SETS.items():
         with np.errstate(invalid="ignore"):
@@ -428,11 +434,11 @@ FIXED_ST_SETS = {  # name -> (St of its rows, None: both; scaled pressure; side 
 def fixed_st_rows(data, hard_rate):
     """Per set of FIXED_ST_SETS: the hard (gammadot_hat <= hard_rate) rows at its St, and the scaled pressure."""
     st = data.rate / data.eta
-    at = {s0: np.abs(st / s0 - 1.0) < 0.01 for s0 in (0.1, 10.0)}
-    scaled = {"viscous": data.P / (data.eta * data.rate), "inertial": data.P / data.rate ** 2, "quasistatic": data.P}
+    at = {s0: np.abs(st / s0 - 1.0) < 0.01 for s0, *_ in FIXED_ST_SETS.values() if s0}
+    scaled = scaled_pressures(data)
     out = {}
     for name, (st0, _, _, _) in FIXED_ST_SETS.items():
-        rows = data.P_rows & (data.rate <= hard_rate) & (at[st0] if st0 else (at[0.1] | at[10.0]))
+        rows = data.P_rows & (data.rate <= hard_rate) & (at[st0] if st0 else np.logical_or.reduce(list(at.values())))
         with np.errstate(invalid="ignore"):
             out[name] = (rows & np.isfinite(scaled[name]) & (scaled[name] > 0), scaled[name])
     return out
