@@ -16,7 +16,8 @@ of RUN (the first DISCARD of it discarded):
   cutoff 0.1       fluid.h_outer = 0.1 d_ij instead of 0.05 (the paper says the cut-off changes nothing)
   auto             dt x 1 alone (the explicit automatic step); implicit1: the implicit variant at the default tol
   implicit [tol T] fluid.integration = "implicit" (docs/model.md M16) at its own automatic step (contacts and
-                   shear alone), fluid.implicit_tolerance T (default 1e-3); the regimes viscous-1e-2 and viscous-1e-1
+                   shear alone), at the default fluid.implicit_tolerance (1e-3) and at each T of --tolerances
+                   (default 1e-4,1e-6); the regimes viscous-1e-2 and viscous-1e-1
                    are the viscous point at eta_hat = 1e-2 and 0.1
 
 The reference is dt = --reference-factor x dt_auto (0.25 unless given); PREP, RUN and DISCARD are --prep, --run and
@@ -58,6 +59,7 @@ REGIMES = {
 }
 REFERENCE_FACTOR = 0.25
 DT_FACTORS = (0.5, 1.0, 2.0, 4.0)
+IMPLICIT_TOLERANCES = (1e-4, 1e-6)
 
 
 def variants(kinds):
@@ -73,7 +75,7 @@ def variants(kinds):
     if "implicit" in kinds:
         out += [("implicit", {"fluid.integration": '"implicit"'})]
         out += [(f"implicit tol {t:g}", {"fluid.integration": '"implicit"', "fluid.implicit_tolerance": t})
-                for t in (1e-4, 1e-6)]
+                for t in IMPLICIT_TOLERANCES]
     if "auto" in kinds and "dt" not in kinds:
         out += [("dt x 1", {"dt_factor": 1.0})]
     if "implicit1" in kinds:
@@ -251,7 +253,7 @@ def figure(tables, path):
 
 
 def main():
-    global PREP, RUN, DISCARD, REFERENCE_FACTOR, DT_FACTORS
+    global PREP, RUN, DISCARD, REFERENCE_FACTOR, DT_FACTORS, IMPLICIT_TOLERANCES
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--rheodem", default=os.path.join(ROOT, "build", "rheodem"))
     ap.add_argument("--out", default=os.path.join(ROOT, "docs", "accuracy"))
@@ -268,12 +270,18 @@ def main():
     ap.add_argument("--reference-factor", type=float, default=REFERENCE_FACTOR)
     ap.add_argument("--dt-factors", default=",".join(f"{f:g}" for f in DT_FACTORS),
                     help="the factors of the 'dt' variants (default 0.5,1,2,4)")
+    ap.add_argument("--tolerances", default=",".join(f"{t:g}" for t in IMPLICIT_TOLERANCES),
+                    help="the fluid.implicit_tolerance values of the 'implicit' variants beside the default")
     ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args()
     try:
         DT_FACTORS = tuple(float(f) for f in args.dt_factors.split(","))
     except ValueError:
         sys.exit(f"pareto.py: --dt-factors: '{args.dt_factors}' is not a comma-separated list of numbers")
+    try:
+        IMPLICIT_TOLERANCES = tuple(float(t) for t in args.tolerances.split(","))
+    except ValueError:
+        sys.exit(f"pareto.py: --tolerances: '{args.tolerances}' is not a comma-separated list of numbers")
     PREP, RUN, DISCARD, REFERENCE_FACTOR = args.prep, args.run, args.discard, args.reference_factor
     regimes = args.regimes.split(",")
     if any(r not in REGIMES for r in regimes):

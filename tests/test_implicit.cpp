@@ -18,15 +18,24 @@ struct Kicked {
   Vec3 v[2], w[2];
 };
 
-/// One solve of M16.1 for two spheres, and the velocities the kick then gives: U⁻ + h M⁻¹ F.
+/// One solve of M16.1 for two spheres, and the velocities the kick then gives: U⁻ + h M⁻¹ F. With `last_kick`,
+/// the solve starts from U⁻ + h M⁻¹ (that force and torque per sphere id) (Eq. M16.1a).
 Kicked solve_pair(const core::SimulationParams& p, double gap, const Vec3 v[2], const Vec3 w[2], double h,
-                  core::ImplicitLubricationStats* stats = nullptr) {
+                  core::ImplicitLubricationStats* stats = nullptr, const Kicked* last_kick = nullptr) {
   const core::Box box({10, 10, 10}, 0.0);
   test::BuiltStore b(
       {test::particle(0, 1.0, {5, 5, 5}, v[0], w[0]), test::particle(1, 1.0, {6 + gap, 5.02, 5}, v[1], w[1])}, box,
       p.lubrication.h_outer, 0.1);
   core::ImplicitLubrication solver;
   const core::Communication comm = b.exchange;
+  if (last_kick) {
+    for (std::size_t k = 0; k < 2; ++k) {
+      b.store.force[k] = last_kick->v[b.store.id[k]];
+      b.store.torque[k] = last_kick->w[b.store.id[k]];
+    }
+    solver.keep_last_kick(b.store, true);
+    for (std::size_t k = 0; k < 2; ++k) b.store.force[k] = b.store.torque[k] = Vec3{};  // no contact force
+  }
   solver.solve(b.store, b.list, box, p, comm.halo, comm.reductions, {}, h, nullptr);
   if (stats) *stats = solver.stats();
   Kicked out;
@@ -108,6 +117,45 @@ TEST_CASE(
            0.5 * inertia * (core::norm2(ww[0]) + core::norm2(ww[1]));
   };
   CHECK(energy(k.v, k.w) < energy(v, w));
+}
+
+TEST_CASE("implicit lubrication started from the last kick: the same solution, in one sweep when the kick repeats",
+          "[implicit]") {
+  // The start x₀ = U⁻ + h M⁻¹ F^n (Eq. M16.1a) changes where the iteration begins, never what it converges to.
+  core::SimulationParams converged;
+  converged.lubrication.eta = 0.5;
+  converged.lubrication.implicit = true;
+  converged.lubrication.implicit_tolerance = 1e-13;
+  core::SimulationParams p = converged;
+  p.lubrication.implicit_tolerance = 1e-6;
+  const double gap = 0.001, h = 0.05;
+  const Vec3 v[2] = {{0.3, 0.1, -0.2}, {-0.2, 0.0, 0.05}}, w[2] = {{0.0, 0.4, 1.0}, {-0.3, 0.0, 0.2}};
+  const Kicked k = solve_pair(converged, gap, v, w, h);
+  // The force and torque whose kick gives the solution: F = M (U* − U⁻) / h; and one pointing the wrong way.
+  const double m = core::sphere_mass(1.0), inertia = core::sphere_inertia(1.0);
+  Kicked exact, reversed;
+  for (std::size_t i = 0; i < 2; ++i) {
+    exact.v[i] = (m / h) * (k.v[i] - v[i]);
+    exact.w[i] = (inertia / h) * (k.w[i] - w[i]);
+    reversed.v[i] = -3.0 * exact.v[i];
+    reversed.w[i] = -3.0 * exact.w[i];
+  }
+  core::ImplicitLubricationStats cold, warm, wrong;
+  const Kicked from_rest = solve_pair(p, gap, v, w, h, &cold);
+  const Kicked from_exact = solve_pair(p, gap, v, w, h, &warm, &exact);
+  const Kicked from_wrong = solve_pair(p, gap, v, w, h, &wrong, &reversed);
+  INFO("sweeps from U⁻ " << cold.max_sweeps << ", from the exact kick " << warm.max_sweeps << ", from a wrong one "
+                         << wrong.max_sweeps);
+  CHECK(cold.max_sweeps > 3);
+  CHECK(warm.max_sweeps == 1);  // the first residual already passes the stop test
+  CHECK(wrong.unconverged == 0);
+  const double scale = core::norm(k.v[0] - v[0]);  // the velocity change of the step
+  for (const Kicked* other : {&from_rest, &from_exact, &from_wrong}) {
+    for (std::size_t i = 0; i < 2; ++i) {
+      CHECK(core::norm(other->v[i] - k.v[i]) < 1e-5 * scale);
+      CHECK(core::norm(other->w[i] - k.w[i]) < 1e-5 * scale);
+    }
+  }
 }
 
 TEST_CASE("implicit lubrication: a suspension at eta_hat = 1 runs stably at the contact step, conserving momentum",

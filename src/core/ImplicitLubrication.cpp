@@ -125,6 +125,7 @@ void ImplicitLubrication::solve(ParticleStore& store, const NeighborList& list, 
   // Backward Euler in the lubrication (M16.1): the pairs and their coefficients, the preconditioner with its
   // spectrum bound, the Chebyshev iteration, then the applied forces at its last iterate.
   keep_start(store);
+  predict(store, box, params, halo, h);
   find_pairs(store, list, params.lubrication, static_cast<bool>(gather));
   const double kappa = precondition(store, params.lubrication, halo, reductions, gather, h);
   const Iteration iteration = iterate(store, box, params, halo, reductions, gather, h, kappa, tally != nullptr);
@@ -142,6 +143,29 @@ void ImplicitLubrication::keep_start(const ParticleStore& store) {
   w0_.assign(store.omega.begin(), store.omega.end());
   fc_.assign(store.force.begin(), store.force.begin() + n);
   tc_.assign(store.torque.begin(), store.torque.begin() + n);
+}
+
+void ImplicitLubrication::keep_last_kick(const ParticleStore& store, bool valid) {
+  last_kick_valid_ = valid;
+  if (!valid) return;
+  const auto n = static_cast<std::ptrdiff_t>(store.n_owned());
+  f_last_.assign(store.force.begin(), store.force.begin() + n);
+  t_last_.assign(store.torque.begin(), store.torque.begin() + n);
+}
+
+void ImplicitLubrication::predict(ParticleStore& store, const Box& box, const SimulationParams& params, HaloPlan& halo,
+                                  double h) {
+  // In a steady flow the velocity change of one step is close to that of the step before (the stiff modes follow
+  // the contact forces, which vary over many contact steps), so x₀ = U⁻ + hM⁻¹F^n leaves the Chebyshev iteration a
+  // second difference to remove instead of a first one. Per sphere, so the iterates stay the same bits on any
+  // number of ranks, and F^n is the checkpoint's force, so restarts repeat it.
+  if (!last_kick_valid_ || f_last_.size() != store.n_owned()) return;
+  last_kick_valid_ = false;  // one solve per kick
+  for (std::size_t p = 0; p < f_last_.size(); ++p) {
+    store.v[p] += (h * store.inv_mass[p]) * f_last_[p];
+    store.omega[p] += (h * store.inv_inertia[p]) * t_last_[p];
+  }
+  halo.forward(store, box, velocity_fields(params.lubrication));
 }
 
 void ImplicitLubrication::find_pairs(const ParticleStore& store, const NeighborList& list,
@@ -231,9 +255,9 @@ ImplicitLubrication::Iteration ImplicitLubrication::iterate(ParticleStore& store
                                                             Reductions& reductions, const Gather& gather, double h,
                                                             double kappa, bool keep) {
   // The Chebyshev semi-iteration on [λ_min, 1] = [1/κ, 1] (Saad Alg. 12.1 with the preconditioner P):
-  //   x₀ = U⁻, r = M(U⁻ − x) + h(F_C + F_L(x)) (= the right-hand side of M16.1 minus (M + hR)x),
-  //   θ = (1 + λ_min)/2, δ = (1 − λ_min)/2, σ = θ/δ, ρ₀ = 1/σ, d₀ = P⁻¹r₀/θ,
-  //   x_{k+1} = x_k + d_k, ρ_{k+1} = 1/(2σ − ρ_k), d_{k+1} = ρ_{k+1}ρ_k d_k + (2ρ_{k+1}/δ) P⁻¹r_{k+1}.
+  //   x₀ = U⁻ (+ the last kick, predict), r = M(U⁻ − x) + h(F_C + F_L(x)) (= the right-hand side of M16.1 minus (M +
+  //   hR)x), θ = (1 + λ_min)/2, δ = (1 − λ_min)/2, σ = θ/δ, ρ₀ = 1/σ, d₀ = P⁻¹r₀/θ, x_{k+1} = x_k + d_k, ρ_{k+1} =
+  //   1/(2σ − ρ_k), d_{k+1} = ρ_{k+1}ρ_k d_k + (2ρ_{k+1}/δ) P⁻¹r_{k+1}.
   // The iterate lives in the owned v, ω; each residual costs a forward exchange (ghost U with the Lees–Edwards
   // shift) and a sweep. Stopping (M16.4): after the sweep at x_k the applied force gives the velocities
   // U⁻ + hM⁻¹(F_C + F_L(x_k)) = x_k + M⁻¹r_k, so max_k |M⁻¹r|_k (ω as the surface speed r|Δω|) is the correction

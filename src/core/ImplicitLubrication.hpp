@@ -58,6 +58,11 @@ class ImplicitLubrication {
   void solve(ParticleStore& store, const NeighborList& list, const Box& box, const SimulationParams& params,
              HaloPlan& halo, Reductions& reductions, const Gather& gather, double h, PairTally* tally);
 
+  /// The last kick's velocity change hM⁻¹F^n (owned store.force/torque before they are overwritten), the start of
+  /// the next solve (M16.4); `valid` false where the owned set or its order changed since (a rebuild) or at the
+  /// initial evaluation, which then start from U⁻.
+  void keep_last_kick(const ParticleStore& store, bool valid);
+
   const ImplicitLubricationStats& stats() const { return stats_; }
 
  private:
@@ -75,6 +80,8 @@ class ImplicitLubrication {
   // The stages of a solve, in order.
   /// U⁻ (owned and ghost) and F_C, τ_C (owned).
   void keep_start(const ParticleStore& store);
+  /// x₀ = U⁻ + hM⁻¹F^n (the last kick repeated) in the owned v, ω and their ghosts, where keep_last_kick held it.
+  void predict(ParticleStore& store, const Box& box, const SimulationParams& params, HaloPlan& halo, double h);
   /// The lubricated pairs of the list and their coefficients at the current positions.
   void find_pairs(const ParticleStore& store, const NeighborList& list, const LubricationParams& lubrication,
                   bool deterministic);
@@ -112,6 +119,8 @@ class ImplicitLubrication {
   PairResults results_;                  // deterministic mode, aligned with the list
   std::vector<Vec3> v0_, w0_;            // U⁻, owned and ghost
   std::vector<Vec3> fc_, tc_;            // F_C, τ_C (owned)
+  std::vector<Vec3> f_last_, t_last_;    // F^n, τ^n of the last kick (owned), valid if last_kick_valid_
+  bool last_kick_valid_ = false;
   std::vector<double> pv_inv_, pw_inv_;  // the preconditioner, Eq. M16.2
   std::vector<Vec3> dv_, dw_;            // Chebyshev direction
   std::vector<Vec3> rv_, rw_;            // residual

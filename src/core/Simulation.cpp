@@ -182,6 +182,7 @@ void Simulation::rebuild() {
   for (std::size_t i = 0; i < store_.n_owned(); ++i)
     particle_work_[i] = 2 + 4 * static_cast<std::int64_t>(i < list_.rows() ? list_.end(i) - list_.begin(i) : 0);
   store_.clear_ghosts();
+  order_changed_ = true;  // the forces of the last kick no longer line up with the owned spheres
   migration_.migrate(store_, box_, history_cold_, particle_work_);
   if (params_.sort_every > 0 && rebuilds_ % static_cast<std::int64_t>(params_.sort_every) == 0) {
     store_.permute_owned(NeighborList::spatial_order(store_, box_, list_cutoff()));
@@ -391,6 +392,10 @@ void Simulation::compute_forces(bool tally, HistoryUpdate history_update, bool o
   bool reversed = false;
   {
     ScopedTimer timer(timers_.force);
+    if (implicit_lubrication()) {
+      implicit_.keep_last_kick(store_, history_update == HistoryUpdate::Advance && !order_changed_);
+    }
+    order_changed_ = false;
     std::fill(store_.force.begin(), store_.force.end(), Vec3{});
     std::fill(store_.torque.begin(), store_.torque.end(), Vec3{});
     if (tally) {

@@ -260,6 +260,7 @@ class Simulation {
   std::optional<InstabilityError> deferred_instability_;
   PairTally tally_;
   ImplicitLubrication implicit_;
+  bool order_changed_ = false;  // a rebuild since the last force evaluation (migration, sort)
   PairForceStats force_stats_;  // from the last force evaluation, checked (over all ranks) at the next step
   std::vector<StressSample> samples_;
   std::vector<ParticleState> last_good_;
