@@ -31,7 +31,10 @@ endif()
 add_library(rheodem_warnings INTERFACE)
 target_compile_options(rheodem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow $<$<BOOL:${RHEODEM_WERROR}>:-Werror>)
 if(RHEODEM_NATIVE)
-  target_compile_options(rheodem_warnings INTERFACE -march=native)
+  # No contraction of a*b+c into fused multiply-adds: GCC contracts the vectorised body of a loop and its scalar
+  # remainder differently, so a pair's forces would depend on where it falls in a batch, and deterministic runs
+  # would differ between rank counts (tests/h5: the same bits on 1, 2 and 3 ranks).
+  target_compile_options(rheodem_warnings INTERFACE -march=native -ffp-contract=off)
 endif()
 
 # Layers point one way: core <- comm <- io, analysis <- app. core never sees MPI.
@@ -46,6 +49,15 @@ add_library(rheodem_core STATIC
 target_include_directories(rheodem_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(rheodem_core PRIVATE rheodem_warnings)
 add_library(rheodem::core ALIAS rheodem_core)
+# Native builds take the tangential lubrication's logarithms from glibc's vector maths (libmvec, part of libc6-dev),
+# 4 or 8 at a time (src/core/PairForces.cpp, log_in_place); the default build keeps the scalar std::log.
+if(RHEODEM_NATIVE)
+  find_library(RHEODEM_LIBMVEC mvec)
+  if(RHEODEM_LIBMVEC)
+    target_compile_definitions(rheodem_core PRIVATE RHEODEM_HAVE_LIBMVEC)
+    target_link_libraries(rheodem_core PUBLIC ${RHEODEM_LIBMVEC})
+  endif()
+endif()
 # The pair kernel's batched geometry loop (#pragma omp simd; no OpenMP runtime) vectorises its square roots only
 # without errno: sqrt of a squared distance never sets it, and no result changes.
 set_source_files_properties(src/core/PairForces.cpp PROPERTIES COMPILE_OPTIONS "-fopenmp-simd;-fno-math-errno")

@@ -3,9 +3,17 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <stdexcept>
 
 #include "core/PairLaws.hpp"
+
+#if defined(RHEODEM_HAVE_LIBMVEC) && (defined(__AVX512F__) || defined(__AVX2__))
+#include <immintrin.h>
+// glibc's vector logarithms (libmvec, the x86_64 vector function ABI names): 8 lanes (AVX-512), 4 lanes (AVX2).
+extern "C" __m512d _ZGVeN8v_log(__m512d);
+extern "C" __m256d _ZGVdN4v_log(__m256d);
+#endif
 
 namespace rheodem::core {
 
@@ -79,6 +87,31 @@ inline void clear_entry(const KernelState& s, std::uint32_t k) {
   if constexpr (T::deterministic) s.pair_force[k] = s.pair_arm[k] = Vec3{};
 }
 
+/// x[c] = ln x[c] for c < count (x holds kBatch values, 64-byte aligned). Native builds with glibc's vector maths
+/// (libmvec, at most 4 ulp) take 8 (AVX-512) or 4 (AVX2) lanes at a time, padding the tail with 1; every lane computes
+/// the same function of its own argument, so a pair's logarithm does not depend on where it falls in a batch and the
+/// results stay the same bits on any number of ranks. Otherwise the scalar std::log, as the default build has it.
+inline void log_in_place(double* __restrict x, std::size_t count) {
+#if defined(RHEODEM_HAVE_LIBMVEC) && (defined(__AVX512F__) || defined(__AVX2__))
+#if defined(__AVX512F__)
+  constexpr std::size_t kLanes = 8;
+#else
+  constexpr std::size_t kLanes = 4;
+#endif
+  const std::size_t padded = (count + kLanes - 1) / kLanes * kLanes;
+  for (std::size_t c = count; c < padded; ++c) x[c] = 1.0;
+  for (std::size_t c = 0; c < padded; c += kLanes) {
+#if defined(__AVX512F__)
+    _mm512_store_pd(x + c, _ZGVeN8v_log(_mm512_load_pd(x + c)));
+#else
+    _mm256_store_pd(x + c, _ZGVdN4v_log(_mm256_load_pd(x + c)));
+#endif
+  }
+#else
+  for (std::size_t c = 0; c < count; ++c) x[c] = std::log(x[c]);
+#endif
+}
+
 /// Stage 2: distance, gap, d_ij, 1/|r| and the lubrication coefficients of every candidate of the batch — the
 /// square root and the divisions — in one loop the compiler vectorises (no branches, no calls).
 template <class T>
@@ -104,7 +137,8 @@ void pair_geometry(PairBatch& b, const LubricationParams& fluid) {
     }
   }
   if constexpr (T::tangential_lubrication) {
-    for (std::size_t c = 0; c < count; ++c) b.tangential_coeff[c] *= std::log(b.log_arg[c]);
+    log_in_place(b.log_arg, count);
+    for (std::size_t c = 0; c < count; ++c) b.tangential_coeff[c] *= b.log_arg[c];
   }
 }
 
