@@ -30,11 +30,13 @@ endif()
 
 add_library(rheodem_warnings INTERFACE)
 target_compile_options(rheodem_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow $<$<BOOL:${RHEODEM_WERROR}>:-Werror>)
+# No contraction of a*b+c into fused multiply-adds, whatever the target: where FMA exists (-march=native here,
+# aarch64 always) GCC contracts a loop's vectorised body and its scalar remainder differently, so a pair's forces
+# would depend on where it falls in a batch and deterministic runs would differ between rank counts. (No effect on the
+# default x86-64 target, which has no FMA.)
+target_compile_options(rheodem_warnings INTERFACE -ffp-contract=off)
 if(RHEODEM_NATIVE)
-  # No contraction of a*b+c into fused multiply-adds: GCC contracts the vectorised body of a loop and its scalar
-  # remainder differently, so a pair's forces would depend on where it falls in a batch, and deterministic runs
-  # would differ between rank counts (tests/h5: the same bits on 1, 2 and 3 ranks).
-  target_compile_options(rheodem_warnings INTERFACE -march=native -ffp-contract=off)
+  target_compile_options(rheodem_warnings INTERFACE -march=native)
 endif()
 
 # Layers point one way: core <- comm <- io, analysis <- app. core never sees MPI.
