@@ -255,9 +255,9 @@ ImplicitLubrication::Iteration ImplicitLubrication::iterate(ParticleStore& store
                                                             Reductions& reductions, const Gather& gather, double h,
                                                             double kappa, bool keep) {
   // The Chebyshev semi-iteration on [λ_min, 1] = [1/κ, 1] (Saad Alg. 12.1 with the preconditioner P):
-  //   x₀ = U⁻ (+ the last kick, predict), r = M(U⁻ − x) + h(F_C + F_L(x)) (= the right-hand side of M16.1 minus (M +
-  //   hR)x), θ = (1 + λ_min)/2, δ = (1 − λ_min)/2, σ = θ/δ, ρ₀ = 1/σ, d₀ = P⁻¹r₀/θ, x_{k+1} = x_k + d_k, ρ_{k+1} =
-  //   1/(2σ − ρ_k), d_{k+1} = ρ_{k+1}ρ_k d_k + (2ρ_{k+1}/δ) P⁻¹r_{k+1}.
+  //   x₀ = U⁻ + hM⁻¹F^n (predict, M16.1a) or U⁻, r = M(U⁻ − x) + h(F_C + F_L(x)) (= M16.1's right side − (M + hR)x),
+  //   θ = (1 + λ_min)/2, δ = (1 − λ_min)/2, σ = θ/δ, ρ₀ = 1/σ, d₀ = P⁻¹r₀/θ,
+  //   x_{k+1} = x_k + d_k, ρ_{k+1} = 1/(2σ − ρ_k), d_{k+1} = ρ_{k+1}ρ_k d_k + (2ρ_{k+1}/δ) P⁻¹r_{k+1}.
   // The iterate lives in the owned v, ω; each residual costs a forward exchange (ghost U with the Lees–Edwards
   // shift) and a sweep. Stopping (M16.4): after the sweep at x_k the applied force gives the velocities
   // U⁻ + hM⁻¹(F_C + F_L(x_k)) = x_k + M⁻¹r_k, so max_k |M⁻¹r|_k (ω as the surface speed r|Δω|) is the correction

@@ -58,9 +58,9 @@ class ImplicitLubrication {
   void solve(ParticleStore& store, const NeighborList& list, const Box& box, const SimulationParams& params,
              HaloPlan& halo, Reductions& reductions, const Gather& gather, double h, PairTally* tally);
 
-  /// The last kick's velocity change hM⁻¹F^n (owned store.force/torque before they are overwritten), the start of
-  /// the next solve (M16.4); `valid` false where the owned set or its order changed since (a rebuild) or at the
-  /// initial evaluation, which then start from U⁻.
+  /// Keeps F^n, τ^n (owned store.force/torque before they are overwritten) for the start of the next solve,
+  /// x₀ = U⁻ + hM⁻¹F^n (M16.1a); `valid` false where the owned set or its order changed since (a rebuild) or at the
+  /// initial evaluation, whose solves then start from U⁻.
   void keep_last_kick(const ParticleStore& store, bool valid);
 
   const ImplicitLubricationStats& stats() const { return stats_; }
