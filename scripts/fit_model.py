@@ -22,19 +22,21 @@ What it fits, each with an uncertainty:
     reduced chi^2 when it exceeds 1, and a bootstrap over state points (--bootstrap, default 100) as a check;
  2. mu(K) (Eq. 9): mu_1, mu_a, mu_b and alpha_k from mu against I_V and I_I (points with gammadot_hat <=
     --mu-max-rate, 0.1: the paper excludes higher rates), all four >= 0 so that mu(K) rises with K;
- 3. the divergence exponents of P (Fig. 7), as the paper draws them, at fixed Stokes number: the rows at St = 0.1
-    (viscous, P/(eta_hat gammadot)) and St = 10 (inertial, P/gammadot^2) below phi_c and the rows of either St above
-    it (quasistatic, P), all with gammadot_hat <= --hard-rate (1e-3: hard particles), against |phi - phi_c| at the
-    phi_c of route (b) (--divergence-phi-c X: at X), leaving out rows closer to phi_c than twice its error, and at
-    that phi_c -+ its error (the exponent moves with phi_c). No model decides which rows enter. Beside them, the
+ 3. the divergence exponents of P (Fig. 7), as the paper draws them, at fixed Stokes number, one branch per St:
+    the rows at St = 0.1 (viscous, P/(eta_hat gammadot) below phi_c, P above: quasistatic) and at St = 10 (inertial,
+    P/gammadot^2 below, P above), each with gammadot_hat <= --hard-rate (1e-3) and, per phi, only the smallest rate
+    (the hardest particles), against |phi - phi_c| at its branch's phi_c of route (b) (--divergence-phi-c X: both
+    at X), leaving out rows closer to phi_c than twice its error, and at that phi_c -+ its error (the exponent
+    moves with phi_c). No model decides which rows enter. Beside them, the
     same slopes over the points the refit model classifies in each regime with that term carrying >= --purity
     (0.9) of P ("model-classified": they move with each refit and are no route to phi_c any more);
  4. phi_c by the paper's routes: (a) the plateau: the lowest phi from which on sigma_xy at the smallest
     --plateau-rates (3) rates of each series scales with gammadot_hat with a slope below --plateau-slope (0.5),
-    phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence: the three fixed-St sets of
-    3. fitted together with one free phi_c, which lies in the gap where a fixed-St series' scaled pressure jumps
-    the most (there the rate-independent pressure appears; the gap of least chi^2 is not used, since a free phi_c
-    beside a diverging row absorbs its residual); the model-classified sets' joint fit is reported beside it;
+    phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence, per branch: the two fixed-St sets of
+    one St in 3. fitted together with one free phi_c of their own, which lies in the gap where that series' scaled
+    pressure jumps the most (there the rate-independent pressure appears; the gap of least chi^2 is not used, since
+    a free phi_c beside a diverging row absorbs its residual); the model-classified sets' joint fit (one phi_c) is
+    reported beside them;
     (c) xi, when present: the largest jump of log xi between neighbouring phi within one hard
     (gammadot_hat <= --hard-rate) series of one eta_hat and St, the series with the largest jump chosen;
  5. the shear-rate exponent of sigma_xy in each regime: one common log-log slope over that regime's points, one
@@ -425,85 +427,102 @@ def phi_c_from_model_classes(sets, phi_c0, min_points):
     return joint_divergence(used, sides, (lo, hi), phi_c0)
 
 
-FIXED_ST_SETS = {  # name -> (St of its rows, None: both; scaled pressure; side of phi_c; parameter it estimates)
-    "viscous": (0.1, "P/(eta_hat gammadot_hat)", "below", "beta_f_hard"),
-    "inertial": (10.0, "P/gammadot_hat^2", "below", "beta_c_hard"),
-    "quasistatic": (None, "P", "above", "beta_qs"),
+FIXED_ST_BRANCHES = {  # branch -> (its St, its set below phi_c, its set above)
+    "viscous": (0.1, "viscous", "quasistatic_St_0.1"),
+    "inertial": (10.0, "inertial", "quasistatic_St_10"),
+}
+FIXED_ST_SETS = {  # name -> (branch; scaled pressure; side of phi_c; parameter it estimates)
+    "viscous": ("viscous", "P/(eta_hat gammadot_hat)", "below", "beta_f_hard"),
+    "quasistatic_St_0.1": ("viscous", "P", "above", "beta_qs"),
+    "inertial": ("inertial", "P/gammadot_hat^2", "below", "beta_c_hard"),
+    "quasistatic_St_10": ("inertial", "P", "above", "beta_qs"),
 }
 
 
 def fixed_st_rows(data, hard_rate):
-    """Per set of FIXED_ST_SETS: the hard (gammadot_hat <= hard_rate) rows at its St, and the scaled pressure."""
-    st = data.rate / data.eta
-    at = {s0: np.abs(st / s0 - 1.0) < 0.01 for s0, *_ in FIXED_ST_SETS.values() if s0}
-    scaled = scaled_pressures(data)
-    out = {}
-    for name, (st0, _, _, _) in FIXED_ST_SETS.items():
-        rows = data.P_rows & (data.rate <= hard_rate) & (at[st0] if st0 else np.logical_or.reduce(list(at.values())))
-        with np.errstate(invalid="ignore"):
-            out[name] = (rows & np.isfinite(scaled[name]) & (scaled[name] > 0), scaled[name])
-    return out
+    """Per branch of FIXED_ST_BRANCHES: its hardest rows (regime_model.hardest_at_st: at its St, gammadot_hat <=
+    hard_rate, the smallest rate of each phi) with a positive pressure."""
+    valid = data.P_rows & np.isfinite(data.P)
+    return {branch: rm.hardest_at_st(data.phi, data.rate, data.eta, st0, hard_rate, valid)
+            for branch, (st0, _, _) in FIXED_ST_BRANCHES.items()}
 
 
-def fixed_st_jump(data, rows):
-    """The gap between neighbouring volume fractions where a fixed-St series' scaled pressure jumps the most (its
-    geometric mean per phi): there the rate-independent (quasistatic) pressure appears, at one shear rate. Returns
-    (lo, hi, ratio, set name) or None."""
+def fixed_st_scaled(data, name):
+    """The scaled pressure of a set of FIXED_ST_SETS (scaled_pressures: below phi_c by its regime's rate law,
+    above it P itself)."""
+    branch, _, side, _ = FIXED_ST_SETS[name]
+    return scaled_pressures(data)[branch if side == "below" else "quasistatic"]
+
+
+def fixed_st_jump(data, mask, y):
+    """The gap between neighbouring volume fractions of one fixed-St series where its scaled pressure (the geometric
+    mean per phi) jumps the most: there the rate-independent (quasistatic) pressure appears, at one shear rate.
+    Returns (lo, hi, ratio) or None."""
+    phis = np.unique(data.phi[mask])
+    means = [np.mean(np.log(y[mask & (data.phi == p)])) for p in phis]
     best = None
-    for name in ("viscous", "inertial"):
-        mask, y = rows[name]
-        phis = np.unique(data.phi[mask])
-        means = [np.mean(np.log(y[mask & (data.phi == p)])) for p in phis]
-        for k in range(len(phis) - 1):
-            ratio = math.exp(means[k + 1] - means[k])
-            if best is None or ratio > best[2]:
-                best = (float(phis[k]), float(phis[k + 1]), ratio, name)
+    for k in range(len(phis) - 1):
+        ratio = math.exp(means[k + 1] - means[k])
+        if best is None or ratio > best[2]:
+            best = (float(phis[k]), float(phis[k + 1]), ratio)
     return best
 
 
-def phi_c_from_fixed_st(data, hard_rate, min_points, phi_c0):
-    """Route (b), the paper's Fig. 7: the hard rows at St = 0.1 (viscous, below phi_c), St = 10 (inertial, below)
-    and at either St above phi_c (quasistatic) fitted together as power laws of |phi - phi_c| with one phi_c, no
-    model deciding which rows enter. Which side a row is on is taken from the data: phi_c lies in the gap where a
-    series' scaled pressure jumps the most (fixed_st_jump). The least chi^2 over all gaps is not used: a free phi_c
-    next to a row on the diverging side absorbs that row's residual, so the gap just above phi_c always wins."""
-    rows = fixed_st_rows(data, hard_rate)
-    jump = fixed_st_jump(data, rows)
+def phi_c_from_fixed_st(data, branch, hard_rate, min_points, phi_c0):
+    """Route (b), the paper's Fig. 7, for one branch (viscous: St = 0.1; inertial: St = 10): its hardest rows below
+    phi_c (scaled pressure) and above it (P, quasistatic) fitted together as power laws of |phi - phi_c| with one
+    phi_c of its own, no model deciding which rows enter. Each branch has its own phi_c: in rheodem the viscous flow
+    jams about 0.01 below the inertial one (docs/validation.md), so one phi_c for both would put one branch's
+    flowing rows among the other's quasistatic ones. Which side a row is on is taken from the data: phi_c lies in
+    the gap where the series' scaled pressure jumps the most (fixed_st_jump). The least chi^2 over all gaps is not
+    used: a free phi_c next to a row on the diverging side absorbs that row's residual, so the gap just above phi_c
+    always wins."""
+    st0, below, above = FIXED_ST_BRANCHES[branch]
+    mask = fixed_st_rows(data, hard_rate)[branch]
+    y_below = fixed_st_scaled(data, below)
+    jump = fixed_st_jump(data, mask, y_below)
     if jump is None:
-        return {"status": "not fitted: no fixed-St series (St = 0.1 or 10, hard) has rows at >= 2 phi"}
-    lo, hi, ratio, series = jump
+        return {"status": f"not fitted: the St = {st0:g} series has no hard rows (gammadot_hat <= {hard_rate:g}) at "
+                          f">= 2 phi", "St": st0}
+    lo, hi, ratio = jump
     sets = {}
-    for name, (mask, y) in rows.items():
+    for name in (below, above):
         m = mask & ((data.phi <= lo) if FIXED_ST_SETS[name][2] == "below" else (data.phi >= hi))
-        sets[name] = (data.phi[m], y[m], data.P_rel[m])
+        sets[name] = (data.phi[m], fixed_st_scaled(data, name)[m], data.P_rel[m])
     used = usable_sets(sets, min_points)
-    sides = {n: FIXED_ST_SETS[n][2] for n in used}
-    if len(used) < 2 or "below" not in sides.values():
-        return {"status": f"not fitted: {len(used)} usable fixed-St set(s) with phi_c in ({lo:g}, {hi:g}) (need 2, "
-                          f"one below phi_c, each >= {max(3, min_points - 1)} hard rows at >= 2 phi)"}
+    if len(used) < 2:
+        return {"status": f"not fitted: the St = {st0:g} series, with phi_c in ({lo:g}, {hi:g}), has hard rows for "
+                          f"{len(used)} side(s) (need both, each >= {max(3, min_points - 1)} rows at >= 2 phi)",
+                "St": st0, "gap": [lo, hi]}
     eps = 1e-6 * (hi - lo)
-    entry = joint_divergence(used, sides, (lo + eps, hi - eps), phi_c0)
-    entry.update({"gap": [lo, hi], "gap_from": {"set": series, "St": FIXED_ST_SETS[series][0], "jump_ratio": ratio}})
+    entry = joint_divergence(used, {n: FIXED_ST_SETS[n][2] for n in used}, (lo + eps, hi - eps), phi_c0)
+    entry.update({"St": st0, "gap": [lo, hi], "jump_ratio": ratio,
+                  "rows": {n: [{"phi": float(p), "scaled_pressure": float(v)} for p, v in zip(used[n][0], used[n][1])]
+                           for n in used}})
     return entry
 
 
-def fixed_st_divergence(data, phi_c, phi_c_err, hard_rate, min_points):
+def fixed_st_divergence(data, phi_cs, hard_rate, min_points):
     """The Fig. 7 slopes at fixed St (see FIXED_ST_SETS): log-log slope of the scaled pressure against |phi - phi_c|
-    over each set's hard rows on its side of phi_c, at phi_c and at phi_c -+ phi_c_err. Rows closer to phi_c than
-    2 phi_c_err are left out: their distance from phi_c, the abscissa, is not known to a factor 2."""
-    margin = 2.0 * phi_c_err if phi_c_err and math.isfinite(phi_c_err) else 0.0
+    over each set's hardest rows on its side of its branch's phi_c (phi_cs: branch -> (phi_c, error or None)), at
+    phi_c and at phi_c -+ its error. Rows closer to phi_c than twice its error are left out: their distance from
+    phi_c, the abscissa, is not known to a factor 2."""
+    rows_of = fixed_st_rows(data, hard_rate)
     out = {}
-    for name, (mask, scaled) in fixed_st_rows(data, hard_rate).items():
-        st0, label, side, parameter = FIXED_ST_SETS[name]
+    for name, (branch, label, side, parameter) in FIXED_ST_SETS.items():
+        st0 = FIXED_ST_BRANCHES[branch][0]
+        phi_c, phi_c_err = phi_cs[branch]
+        margin = 2.0 * phi_c_err if phi_c_err and math.isfinite(phi_c_err) else 0.0
         sign = 1.0 if side == "below" else -1.0  # distance = sign (phi_c - phi)
-        rows = mask & (sign * (phi_c - data.phi) > margin)
-        where = f"St = {st0:g}" if st0 else "St = 0.1 and 10"
-        entry = {"St": st0, "scaled_pressure": label, "against": "phi_c - phi" if side == "below" else "phi - phi_c",
-                 "estimates": parameter, "phi_c": phi_c, "phi_c_margin": margin, "points": int(np.count_nonzero(rows)),
+        rows = rows_of[branch] & (sign * (phi_c - data.phi) > margin)
+        scaled = fixed_st_scaled(data, name)
+        entry = {"St": st0, "branch": branch, "scaled_pressure": label,
+                 "against": "phi_c - phi" if side == "below" else "phi - phi_c", "estimates": parameter,
+                 "phi_c": phi_c, "phi_c_margin": margin, "points": int(np.count_nonzero(rows)),
                  "phi_values": len(np.unique(data.phi[rows]))}
         if entry["points"] < max(3, min_points - 1) or entry["phi_values"] < 2:
-            entry["status"] = (f"not fitted: {entry['points']} hard point(s) at {where} at {entry['phi_values']} phi "
-                               f"{side} phi_c (need >= {max(3, min_points - 1)} at >= 2 phi)")
+            entry["status"] = (f"not fitted: {entry['points']} hard point(s) at St = {st0:g} at {entry['phi_values']} "
+                               f"phi {side} phi_c (need >= {max(3, min_points - 1)} at >= 2 phi)")
             out[name] = entry
             continue
         x, y, rel = data.phi[rows], scaled[rows], data.P_rel[rows]
@@ -733,8 +752,8 @@ def derived_rows(result):
                        f"{e['exponent_at_phi_c_plus_err']:.3g} at phi_c -/+ its error")
         elif status == "fitted":
             status += f" at phi_c = {e['phi_c']:.4g}, {e['points']} points at {e['phi_values']} phi"
-        where = f"St = {e['St']:g}" if e["St"] else "St = 0.1 and 10"
-        rows.append((f"divergence exponent at {where}, {name} ({e['scaled_pressure']} vs {e['against']})",
+        rows.append((f"divergence exponent at St = {e['St']:g}, {name.split('_St_')[0]} ({e['scaled_pressure']} vs "
+                     f"{e['against']})",
                      rm.TABLE1[e["estimates"]], e.get("exponent"), e.get("stderr"), status))
     for name, e in result["rate_exponents"].items():
         rows.append((f"shear-rate exponent of sigma_xy, {name}", e["expected"], e.get("exponent"), e.get("stderr"),
@@ -745,10 +764,9 @@ def derived_rows(result):
             status += (f" jointly with the exponents " + ", ".join(
                 f"{n} {e['exponents'][n]:.3g} ± {e['exponent_stderr'][n]:.2g} ({e['points'][n]} points)"
                 for n in e["sets"]) + f"; reduced chi² {e['chi2_reduced']:.3g}")
-            if "gap_from" in e:
-                g = e["gap_from"]
+            if "gap" in e:
                 status += (f"; phi_c in ({e['gap'][0]:g}, {e['gap'][1]:g}), where the scaled pressure at St = "
-                           f"{g['St']:g} jumps x{g['jump_ratio']:.3g}")
+                           f"{e['St']:g} jumps x{e['jump_ratio']:.3g}")
         rows.append((f"phi_c from {name.replace('_', ' ')}", rm.TABLE1["phi_c"], e.get("value"), e.get("stderr"),
                      status))
     return rows
@@ -867,24 +885,31 @@ def run(args):
     routes = {"model_fit": ({"status": "fitted", "value": params["phi_c"], "stderr": pf["stderr"].get("phi_c")}
                             if "phi_c" in pf["free"] else {"status": "not fitted (no free hard or QS term)"}),
               "plateau": phi_c_from_plateau(used, sigma, srows, srel, args.plateau_rates, args.plateau_slope),
-              "pressure_divergence": phi_c_from_fixed_st(data, args.hard_rate, args.min_points, params["phi_c"]),
+              "pressure_divergence_viscous": phi_c_from_fixed_st(data, "viscous", args.hard_rate, args.min_points,
+                                                                 params["phi_c"]),
+              "pressure_divergence_inertial": phi_c_from_fixed_st(data, "inertial", args.hard_rate, args.min_points,
+                                                                  params["phi_c"]),
               "pressure_divergence_model_classes": phi_c_from_model_classes(sets, params["phi_c"], args.min_points),
               "xi": phi_c_from_xi(used, args.hard_rate) if rm.has_values(used, "xi") else {"status": "not fitted: no xi column"}}
-    route_b = routes["pressure_divergence"]
-    phi_c, phi_c_err = ((route_b["value"], route_b["stderr"]) if route_b["status"] == "fitted"
-                        else (params["phi_c"], pf["stderr"].get("phi_c")))
-    if args.divergence_phi_c is not None:
-        phi_c, phi_c_err = args.divergence_phi_c, None
+    phi_cs = {}
+    for branch in FIXED_ST_BRANCHES:
+        route = routes["pressure_divergence_" + branch]
+        phi_cs[branch] = ((route["value"], route["stderr"]) if route["status"] == "fitted"
+                          else (params["phi_c"], pf["stderr"].get("phi_c")))
+        if args.divergence_phi_c is not None:
+            phi_cs[branch] = (args.divergence_phi_c, None)
+    # Above phi_c at high rates the flow is inertial or soft: the inertial branch's phi_c, the larger one, bounds it.
+    high_rate_phi_c = phi_cs["inertial"][0]
     return {"source": args.table, "rows": table["_rows"],
             "excluded_unsteady": int(np.count_nonzero(~steady)), "pressure": pf,
             "regime_points": {r: int(np.count_nonzero(regime == r)) for r in rm.REGIMES},
             "bootstrap": {"samples": done, "failed": failed, "seed": args.seed},
             "mu": fit_mu(used, args.mu_max_rate, args.min_points, args.bootstrap, rng, notes),
             "divergence": divergence_exponents(sets, params["phi_c"], args.min_points),
-            "divergence_fixed_st": fixed_st_divergence(data, phi_c, phi_c_err, args.hard_rate, args.min_points),
+            "divergence_fixed_st": fixed_st_divergence(data, phi_cs, args.hard_rate, args.min_points),
             "rate_exponents": rate_exponents(used, regime, sigma, srows, srel),
             "phi_c_routes": routes, "viscous_reference": viscous_reference(used, args.hard_rate),
-            "high_rate_exponents": high_rate_exponents(used, sigma, srows, srel, phi_c, HIGH_RATE_RANGE),
+            "high_rate_exponents": high_rate_exponents(used, sigma, srows, srel, high_rate_phi_c, HIGH_RATE_RANGE),
             "notes": notes}
 
 

@@ -24,9 +24,10 @@ Figures (FIGDIR/…; a figure whose columns are absent is skipped with a one-lin
   fig5_fabric.png                 A_12 of the contact (circles) and lubrication (stars) networks vs phi at St = 10
                                   and St = 0.1 (|log10 St/St0| <= --st-window)    [A12_contact, A12_lubrication]
   fig6_correlation_length.png     xi vs phi at St = 10, and vs St at phi = --xi-phi (0.5)    [xi]
-  fig7_pressure_divergence.png    P/(eta_hat gammadot) at St = 0.1 and P/gammadot^2 at St = 10 (gammadot_hat
-                                  <= 0.01) vs phi_c - phi, with Boyer et al.'s experimental viscous branch;
-                                  P at the smallest rate of each series vs phi - phi_c (quasistatic)  [pressure]
+  fig7_pressure_divergence.png    P/(eta_hat gammadot) at St = 0.1 and P/gammadot^2 at St = 10 vs phi_c - phi, and
+                                  P above phi_c (quasistatic), each St at its own phi_c (--fit: the fit's routes
+                                  (b)); filled the hardest row of each phi (gammadot_hat <= 1e-3), open the softer
+                                  ones (<= 0.01); with Boyer et al.'s experimental viscous branch  [pressure]
   fig8_stress_ratio.png           mu vs K = I_V + 0.3 I_I^2 with the paper's mu(K), Trulsson et al.'s and Boyer's
                                   (scripts/regime_model.py TRULSSON: form of PRL 109, 118305 (2012), constants
                                   assumed; BOYER: PRL 107, 188301 (2011)); with --fit, a panel against the refit
@@ -59,6 +60,7 @@ from script_io import draw_figures, load_json, save_figure_atomic  # noqa: E402
 FIG_ETA = 2.15e-3  # the paper's Fig. 2
 BOYER_MAX_J = 0.3  # Fig. 8 draws Boyer et al.'s mu(J) up to here: their experiments reach J of a few 0.1
 SLOW_RATE = 1e-2  # "gammadot_hat << 1" of Fig. 7: points above it are left out of the divergence plot
+HARD_RATE = 1e-3  # fit_model.py's --hard-rate default: Fig. 7's filled rows are the ones its fixed-St routes take
 MARKERS = "osD^v<>phX*"
 
 
@@ -468,83 +470,91 @@ def fig6(ctx, out):
 
 
 # ----------------------------------------------------------------------------------------------- figure 7
+FIXED_ST_BRANCHES = ((0.1, "viscous", "o", "tab:blue"), (10.0, "inertial", "s", "tab:red"))  # fit_model's branches
+
+
 def divergence_fit(fit_doc):
-    """The fit's pressure-divergence route (b), the joint fixed-St power laws, when it is fitted; else None."""
-    route = ((fit_doc or {}).get("phi_c_routes") or {}).get("pressure_divergence") or {}
-    return route if route.get("status") == "fitted" and route.get("prefactors") else None
+    """The fit's pressure-divergence routes (b), one per fixed-St branch (viscous: St = 0.1, inertial: St = 10),
+    those fitted: branch -> the route's joint power laws and phi_c."""
+    routes = (fit_doc or {}).get("phi_c_routes") or {}
+    out = {}
+    for _, branch, _, _ in FIXED_ST_BRANCHES:
+        route = routes.get("pressure_divergence_" + branch) or {}
+        if route.get("status") == "fitted" and route.get("prefactors"):
+            out[branch] = route
+    return out
 
 
 def fig7(ctx, out):
-    """Data against |phi - phi_c| at the pressure-divergence route's phi_c (the fixed-St joint fit, drawn dotted)
-    when the fit has it, else at the model's; each model line against the distance from its own phi_c."""
+    """Each fixed-St branch against |phi - phi_c| at its own phi_c (the branch's route (b), its joint power laws
+    drawn dotted; without a fit, the model's phi_c): filled, the rows the fit takes (the hardest of each phi,
+    regime_model.hardest_at_st), open grey, the softer rows at the same St; each model line against the distance
+    from its own phi_c."""
     t = ctx.t
-    joint = getattr(ctx, "divergence_fit", None)
-    phi_c = joint["value"] if joint else ctx.phi_c
+    joint = getattr(ctx, "divergence_fit", None) or {}
     if not rm.has_values(t, "pressure"):
         return None, "no pressure column with values"
     P, Pe = values(t, "pressure")
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.6))
-    drawn = []
-    for st0, scale, label, marker in ((0.1, t["eta_hat"] * t["gammadot_hat"], r"$\hat P/(\hat\eta_f\hat{\dot\gamma})$,"
-                                       " St = 0.1", "o"),
-                                      (10.0, t["gammadot_hat"] ** 2, r"$\hat P/\hat{\dot\gamma}^2$, St = 10", "s")):
-        sel = st_window(t, st0, ctx.args.st_window) & (t["phi"] < phi_c) & np.isfinite(P) & \
-            (t["gammadot_hat"] <= SLOW_RATE)
-        d = phi_c - t["phi"][sel]
-        errorbar(a, d, P[sel] / scale[sel], Pe[sel] / scale[sel], marker=marker, color="k", mfc="none", label=label)
-        drawn.append(f"St={fmt(st0)}: {np.count_nonzero(sel)}")
+    fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.8))
+    drawn, qs_distances = [], []
+    for st0, branch, marker, colour in FIXED_ST_BRANCHES:
+        phi_c = joint[branch]["value"] if branch in joint else ctx.phi_c
+        hard = rm.hardest_at_st(t["phi"], t["gammadot_hat"], t["eta_hat"], st0, HARD_RATE, np.isfinite(P) & (P > 0))
+        softer = st_window(t, st0, ctx.args.st_window) & np.isfinite(P) & (t["gammadot_hat"] <= SLOW_RATE) & ~hard
+        scale = t["eta_hat"] * t["gammadot_hat"] if st0 < 1 else t["gammadot_hat"] ** 2
+        below, above = t["phi"] < phi_c, t["phi"] > phi_c
+        name = "P/(η̂_f γ̂̇)" if st0 < 1 else "P/γ̂̇²"
+        for sel, style in ((hard & below, dict(color=colour, label=f"St = {fmt(st0)}, {name}, hardest (φ_c = "
+                                                                       f"{phi_c:.4f})")),
+                           (softer & below, dict(color="0.6", mfc="none", label=f"St = {fmt(st0)}, softer rows"))):
+            if np.any(sel):
+                errorbar(a, phi_c - t["phi"][sel], P[sel] / scale[sel], Pe[sel] / scale[sel], marker=marker,
+                         **style)
+        sel = hard & below
+        drawn.append(f"St={fmt(st0)}: {np.count_nonzero(sel)} hardest below phi_c {phi_c:.4g} "
+                     f"(+{np.count_nonzero(softer & below)} softer)")
         if np.any(sel):
+            d = phi_c - t["phi"][sel]
             dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
-            for name, p, style in ctx.models():
-                hard = rm.pressure_terms(p["phi_c"] - dd, st0, 1.0, p)  # eta = 1, rate = St: P_hard/(eta gammadot)
-                y = (hard["hard_contact"] + hard["hard_fluid"]) / (st0 if st0 < 1 else st0 ** 2)
-                a.plot(dd, y, style, color="tab:blue" if st0 < 1 else "tab:red", lw=1,
-                       label=f"{name}, St = {fmt(st0)}")
+            for label, p, style in ctx.models():
+                terms = rm.pressure_terms(p["phi_c"] - dd, st0, 1.0, p)  # eta = 1, rate = St: P_hard/(eta gammadot)
+                y = (terms["hard_contact"] + terms["hard_fluid"]) / (st0 if st0 < 1 else st0 ** 2)
+                a.plot(dd, y, style, color=colour, lw=0.8, alpha=0.7, label=f"{label}, St = {fmt(st0)}")
             # The experiments' viscous branch, 1/J(phi) (regime_model.BOYER), at the data's phi (phi_c - dd): unlike
             # the model lines it is not shifted to its own phi_m, so it diverges at phi_c - phi = phi_c - phi_m.
             if st0 < 1:
-                phis = phi_c - dd
-                j = rm.boyer_viscous_number(phis)
-                a.plot(dd, 1.0 / j, "-.", color="0.45", lw=1,
-                       label=rf"Boyer et al. 2011 (experiments), $(\phi/(\phi_m-\phi))^2$, $\phi_m$ = "
-                             f"{fmt(rm.BOYER['phi_m'])}")
-            set_name = "viscous" if st0 < 1 else "inertial"
-            if joint and set_name in joint["exponents"]:
-                A, beta = joint["prefactors"][set_name], joint["exponents"][set_name]
-                a.plot(dd, A * dd ** beta, ":", color="k", lw=1.2,
-                       label=f"fixed-St fit, St = {fmt(st0)}: slope {beta:.2f}")
-    a.set(xscale="log", yscale="log", xlabel=rf"$\phi_c - \phi$ ($\phi_c$ = {fmt(phi_c)})",
-          ylabel="scaled pressure", title="(a) φ < φ_c")
-    qs = quasistatic_rows(ctx, P, phi_c)
-    d = t["phi"][qs] - phi_c
-    errorbar(b, d, P[qs], Pe[qs], marker="D", color="k", mfc="none", label="smallest rate of each series")
-    drawn.append(f"quasistatic: {np.count_nonzero(qs)}")
-    if np.any(qs):
-        dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
-        for name, p, style in ctx.models():
+                a.plot(dd, 1.0 / rm.boyer_viscous_number(phi_c - dd), "-.", color="0.45", lw=1,
+                       label=rf"Boyer et al. 2011 (experiments), $\phi_m$ = {fmt(rm.BOYER['phi_m'])}")
+            if branch in joint and branch in joint[branch]["exponents"]:
+                A, beta = joint[branch]["prefactors"][branch], joint[branch]["exponents"][branch]
+                a.plot(dd, A * dd ** beta, ":", color="k", lw=1.2, label=f"fixed-St fit, St = {fmt(st0)}: slope "
+                                                                          f"{beta:.2f}")
+        qs = hard & above
+        drawn.append(f"quasistatic St={fmt(st0)}: {np.count_nonzero(qs)}")
+        if np.any(qs):
+            d = t["phi"][qs] - phi_c
+            qs_distances.append(d)
+            errorbar(b, d, P[qs], Pe[qs], marker=marker, color=colour,
+                     label=f"St = {fmt(st0)}, hardest (φ_c = {phi_c:.4f})")
+            dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
+            if branch in joint and "quasistatic" in joint[branch]["exponents"]:
+                A, beta = joint[branch]["prefactors"]["quasistatic"], joint[branch]["exponents"]["quasistatic"]
+                b.plot(dd, A * dd ** beta, ":", color=colour, lw=1.2, label=f"fixed-St fit, St = {fmt(st0)}: "
+                                                                             f"slope {beta:.2f}")
+    if qs_distances:
+        x = np.concatenate(qs_distances)
+        dd = np.logspace(math.log10(x.min()) - 0.2, math.log10(x.max()) + 0.2, 100)
+        for label, p, style in ctx.models():
             b.plot(dd, p["alpha_qs"] * dd ** p["beta_qs"], style, color="tab:green", lw=1,
-                   label=f"{name}: {fmt(p['alpha_qs'])} Δφ^{fmt(p['beta_qs'])}")
-        if joint and "quasistatic" in joint["exponents"]:
-            A, beta = joint["prefactors"]["quasistatic"], joint["exponents"]["quasistatic"]
-            b.plot(dd, A * dd ** beta, ":", color="k", lw=1.2, label=f"fixed-St fit: slope {beta:.2f}")
+                   label=f"{label}: {fmt(p['alpha_qs'])} Δφ^{fmt(p['beta_qs'])}")
+    a.set(xscale="log", yscale="log", xlabel=r"$\phi_c - \phi$ (each St at its own $\phi_c$)",
+          ylabel="scaled pressure", title="(a) φ < φ_c")
     b.set(xscale="log", yscale="log", xlabel=r"$\phi - \phi_c$", ylabel=r"$\hat P$", title="(b) φ > φ_c")
     for ax in (a, b):
         ax.grid(alpha=0.3, which="both", lw=0.4)
-        ax.legend(fontsize=7)
-    finish(fig, out, r"Fig. 7: divergence of the pressure at $\phi_c$ ($\hat{\dot\gamma} \ll 1$)")
+        ax.legend(fontsize=6.5)
+    finish(fig, out, r"Fig. 7: divergence of the pressure at $\phi_c$ (fixed St, $\hat{\dot\gamma} \ll 1$)")
     return ", ".join(drawn), None
-
-
-def quasistatic_rows(ctx, P, phi_c):
-    """Above phi_c, the smallest rate of each (phi, eta_hat) series."""
-    t = ctx.t
-    keep = np.zeros(t["_rows"], dtype=bool)
-    above = (t["phi"] > phi_c) & np.isfinite(P)
-    for phi in np.unique(t["phi"][above]):
-        for eta in np.unique(t["eta_hat"][above & (t["phi"] == phi)]):
-            s = np.flatnonzero(above & (t["phi"] == phi) & (t["eta_hat"] == eta))
-            keep[s[np.argmin(t["gammadot_hat"][s])]] = True
-    return keep
 
 
 # ----------------------------------------------------------------------------------------------- figure 8

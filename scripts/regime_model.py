@@ -149,6 +149,22 @@ def term_shares(terms):
                 "soft_fluid": terms["u_soft"] * terms["soft_fluid"] / P}
 
 
+def hardest_at_st(phi, rate, eta, st0, hard_rate, valid):
+    """The rows of a fixed-St series (Fig. 7): valid rows at St = gammadot_hat/eta_hat = st0 (within 1%) with
+    gammadot_hat <= hard_rate and, of those, per phi only the ones at the smallest gammadot_hat. At fixed St,
+    gammadot_hat = St eta_hat is the particles' softness (docs/model.md M2), and near phi_c a softer row's P lies
+    well above the hard limit (6x at phi = 0.57, St = 0.1: docs/validation.md), so the hardest row of each phi is
+    the one to fit. Rows tied at that rate (two sets at one state point) are all kept."""
+    phi, rate, eta = (np.asarray(a, dtype=float) for a in (phi, rate, eta))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rows = np.asarray(valid, dtype=bool) & (np.abs(rate / eta / st0 - 1.0) < 0.01) & (rate <= hard_rate)
+    keep = np.zeros(rows.shape, dtype=bool)
+    for p in np.unique(phi[rows]):
+        at = rows & (phi == p)
+        keep |= at & np.isclose(rate, rate[at].min(), rtol=1e-6, atol=0.0)
+    return keep
+
+
 def predict(phi, rate, eta, p):
     """CM2-CM7 on arrays: dict with the terms, P, P_fluid, I_V, I_I, K, mu, sigma_xy, eta_s, St, regime."""
     t = pressure_terms(phi, rate, eta, p)

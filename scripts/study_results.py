@@ -15,7 +15,7 @@ summary.json (and analysis.json and radial.csv where `rheodem analyze` ran), whi
 SET with a sweep file jobs/study/SET.toml it expands the sweep into a temporary campaign, puts the stored runs back
 and runs `rheodem collect` (tables/SET.csv: the ensemble flow curve, one row per state point with a finished run);
 tables/flow_curve.csv joins the sets run with the full pair laws (every set but SEPARATE_SETS: no-tangential, whose
-state points would otherwise mix with theirs, and the hardness checks of set C); then scripts/fit_model.py (fit/)
+state points would otherwise mix with theirs); then scripts/fit_model.py (fit/)
 and scripts/plot_regimes.py (figures/, with the stored analysis.json files of every set) run on it, once a state
 point has a steady realisation. --rheodem: the executable (default build/rheodem); --out: where to write (default
 docs/validation). RHEODEM_STUDY_STORE and RHEODEM_STUDY_SWEEPS move the store and the
@@ -34,10 +34,8 @@ ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
 STORE = os.environ.get("RHEODEM_STUDY_STORE", os.path.join(ROOT, "docs", "validation", "runs"))
 SWEEPS = os.environ.get("RHEODEM_STUDY_SWEEPS", os.path.join(ROOT, "jobs", "study"))
 # Tabled on their own, never joined into flow_curve.csv: sets whose pair laws differ from the study's base scene
-# (no-tangential), and the hardness checks of set C's St = 0.1 branch (fixed-st-viscous, fixed-st-hardness: St = 0.1
-# at smaller eta_hat), whose rows at the same phi and St as set C's would enter the fit's fixed-St divergence beside
-# them, while near phi_c they differ from set C's by 6x (docs/validation.md).
-SEPARATE_SETS = ("no-tangential", "fixed-st-viscous", "fixed-st-hardness")
+# (no-tangential), whose state points would otherwise mix with theirs.
+SEPARATE_SETS = ("no-tangential",)
 
 
 def completed(path):

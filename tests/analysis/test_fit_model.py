@@ -13,11 +13,11 @@
      1, 2 and 0; model_fit.json read back by `rheodem model --params` gives the refit model;
   2. phi_c in another gap (0.575, between 0.57 and 0.58 while Table 1 starts in (0.58, 0.59)): found within 3 sigma;
   3. unsteady rows (steady_realisations = 0, pressures x 10) are left out and counted: same fit as without them;
-  4. the fixed-St divergence slopes (Fig. 7) on pure power laws (quasistatic above phi_c) recovered within 3 sigma;
-     the soft decoys and the rows on the other side of phi_c left out (and, with the hard-rate cut lifted, the
-     decoys spoil the slope); phi_c from the pressure divergence (route b: the gap from the jump of the scaled
-     pressure, one joint fit) within 3 sigma with the three exponents; phi_c from xi taken from the hard series'
-     jump, not the soft decoys' larger one;
+  4. the fixed-St divergence slopes (Fig. 7) on pure power laws, each branch (St = 0.1, St = 10) with its own
+     phi_c: recovered within 3 sigma from the hardest row of each phi alone, softer rows at the same St (inside the
+     hard-rate cut or with it lifted) and rows on the other side of phi_c left out; each branch's phi_c from the
+     pressure divergence (route b: the gap from the jump of its scaled pressure, one joint fit) within 3 sigma with
+     its two exponents; phi_c from xi taken from the hard series' jump, not the soft decoys' larger one;
   5. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
      and still exits 0 with a readable model_fit.json;
   6. the viscous branch beside Boyer et al.'s experiments: the right rows, values computed by hand;
@@ -293,56 +293,69 @@ def write_state_points(name, points):
 
 
 def case_fixed_st():
-    """The Fig. 7 slopes at fixed St on pure power laws (viscous at St = 0.1, inertial at St = 10, hard rates) with
-    decoys the route must leave out: soft St = 10 rows (gammadot_hat = 0.0215) whose P is 10x the law, and rows
-    above phi_c. With --hard-rate 0.1 the soft decoys enter and the inertial slope must miss."""
+    """The Fig. 7 slopes at fixed St on pure power laws, each branch with its own phi_c (viscous at St = 0.1 jams at
+    0.575, inertial at St = 10 at 0.585, so phi = 0.58 flows at St = 10 and is quasistatic at St = 0.1), with
+    decoys the routes must leave out: at St = 0.1 softer rows (gammadot_hat = 2.15e-4, inside the hard-rate cut,
+    beside the hardest at 5e-5) whose P rises above the law towards phi_c, as set C's did; at St = 10 soft rows
+    (gammadot_hat = 0.0215) whose P is 10x the law. Only the hardest row of each phi may enter, so the slopes hold
+    with the hard-rate cut lifted (--hard-rate 0.1) too; one phi_c for both branches cannot fit them."""
     rng = np.random.default_rng(7)
-    phi_c, laws = 0.585, {"viscous": (0.05, -2.2, 2.15e-3, 2.15e-4), "inertial": (0.02, -1.8, 5e-5, 5e-4)}
-    alpha_qs, beta_qs = 0.3, 0.7  # above phi_c both St sets are quasistatic: P = alpha_qs (phi - phi_c)^beta_qs
+    laws = {"viscous": (0.575, 0.05, -2.2, 5e-4, 5e-5), "inertial": (0.585, 0.02, -1.8, 5e-5, 5e-4)}
+    alpha_qs, beta_qs = 0.3, 0.7  # above its phi_c each St set is quasistatic: P = alpha_qs (phi - phi_c)^beta_qs
+    phis = (0.48, 0.50, 0.52, 0.54, 0.56, 0.57, 0.58, 0.60, 0.62, 0.64)
+
+    def law(name, phi, eta, rate):
+        phi_c, a, beta = laws[name][:3]
+        scale = eta * rate if name == "viscous" else rate ** 2
+        return a * scale * (phi_c - phi) ** beta if phi < phi_c else alpha_qs * (phi - phi_c) ** beta_qs
+
     rows = []
-    for name, (a, beta, eta, rate) in laws.items():
-        for phi in (0.48, 0.50, 0.52, 0.54, 0.56, 0.57, 0.58, 0.60, 0.62):
-            scale = eta * rate if name == "viscous" else rate ** 2
-            p = (a * scale * (phi_c - phi) ** beta if phi < phi_c else alpha_qs * (phi - phi_c) ** beta_qs)
-            p *= 1 + NOISE * rng.standard_normal()
+    for name, (phi_c, a, beta, eta, rate) in laws.items():
+        for phi in phis:
+            p = law(name, phi, eta, rate) * (1 + NOISE * rng.standard_normal())
             xi = (1.2 if phi < phi_c else 8.0) if name == "inertial" else ""  # the jump of xi at phi_c
             rows.append((phi, rate, eta, p, xi))
-            if name == "inertial" and phi < phi_c:  # the soft decoy at the same St, with a larger jump of xi
-                rows.append((phi, 0.0215, 2.15e-3, 10 * a * 0.0215 ** 2 * (phi_c - phi) ** beta,
-                             1.0 if phi < 0.55 else 10.0))
+            if name == "viscous":  # softer, same St: P up by 1 + 0.01/(phi_c - phi) below phi_c (x3 at 0.57)
+                soft = 1.0 + (0.01 / (phi_c - phi) if phi < phi_c else 0.5)
+                rows.append((phi, 2.15e-4, 2.15e-3, soft * law(name, phi, 2.15e-3, 2.15e-4), ""))
+            elif phi < phi_c:  # the soft decoy at the same St, with a larger jump of xi
+                rows.append((phi, 0.0215, 2.15e-3, 10 * law(name, phi, 2.15e-3, 0.0215), 1.0 if phi < 0.55 else 10.0))
     path = write_state_points("fixed_st_flow_curve.csv", [
         {"phi": phi, "gammadot_hat": rate, "eta_hat": eta, "pressure": p, "pressure_err": NOISE * p, "xi": xi,
          "xi_err": 0.05 * xi if xi else ""} for phi, rate, eta, p, xi in rows])
-    truth = dict({name: beta for name, (_, beta, _, _) in laws.items()}, quasistatic=beta_qs)
-    for extra, must_recover in ((["--hard-rate", "1e-3"], True), (["--hard-rate", "0.1"], False)):
+    truth = {"viscous": -2.2, "inertial": -1.8, "quasistatic_St_0.1": beta_qs, "quasistatic_St_10": beta_qs}
+    counts = {"viscous": 6, "inertial": 7, "quasistatic_St_0.1": 4, "quasistatic_St_10": 3}
+    gaps = {"viscous": [0.57, 0.58], "inertial": [0.58, 0.6]}
+    for extra in (["--hard-rate", "1e-3"], ["--hard-rate", "0.1"]):
         out = os.path.join(WORK, "fixed_st_fit" + extra[1])
-        if not check_ok(fit(path, out, "--divergence-phi-c", str(phi_c), *extra, bootstrap=0), "fixed St"):
+        if not check_ok(fit(path, out, *extra, bootstrap=0), "fixed St"):
             return
         full = load_fit(out)
         doc = full["divergence_fixed_st"]
         route_xi = full["phi_c_routes"]["xi"]
-        if must_recover and route_xi.get("bracket") != [0.58, 0.6]:
+        if extra[1] == "1e-3" and route_xi.get("bracket") != [0.58, 0.6]:
             fail(f"fixed St: phi_c from xi should come from the hard series' jump (0.58, 0.60): {route_xi}")
         for name, beta in truth.items():
             e = doc[name]
-            ok = (e["status"] == "fitted" and within(e["exponent"], beta, e["stderr"])
-                  and e["points"] == (4 if name == "quasistatic" else 7))
-            if must_recover and not ok:
-                fail(f"fixed St {extra}: {name} slope {e.get('exponent')} ± {e.get('stderr')}, true {beta}: {e}")
-            if not must_recover and name == "inertial" and ok:
-                fail(f"fixed St {extra}: the soft decoys entered but the inertial slope still fits: {e}")
-        route_b = full["phi_c_routes"]["pressure_divergence"]
-        if must_recover:
-            # Route (b) needs no model and no given phi_c: the gap from the jump of the scaled pressure, phi_c and
-            # the three exponents from one joint fit.
-            if (route_b["status"] != "fitted" or route_b.get("gap") != [0.58, 0.6]
-                    or not within(route_b["value"], phi_c, route_b["stderr"])):
-                fail(f"fixed St: phi_c from the pressure divergence: {route_b}")
-            else:
-                for name, beta in truth.items():
-                    if not within(route_b["exponents"][name], beta, route_b["exponent_stderr"][name]):
-                        fail(f"fixed St: joint fit's {name} exponent {route_b['exponents'][name]} ± "
-                             f"{route_b['exponent_stderr'][name]}, true {beta}")
+            # Each slope at its branch's phi_c from route (b), rows nearer to it than twice its error left out.
+            if (e["status"] != "fitted" or not within(e["exponent"], beta, e["stderr"])
+                    or e["points"] != counts[name]):
+                fail(f"fixed St {extra}: {name} slope {e.get('exponent')} ± {e.get('stderr')} over {e['points']} "
+                     f"points, true {beta} over {counts[name]}: {e}")
+        for branch, (phi_c, _, beta, _, _) in laws.items():
+            route = full["phi_c_routes"]["pressure_divergence_" + branch]
+            # Route (b) per branch needs no model and no given phi_c: the gap from the jump of the branch's scaled
+            # pressure, phi_c and its two exponents from one joint fit over the hardest rows alone.
+            qs = "quasistatic_St_0.1" if branch == "viscous" else "quasistatic_St_10"
+            if (route["status"] != "fitted" or route.get("gap") != gaps[branch]
+                    or not within(route["value"], phi_c, route["stderr"])
+                    or route["points"] != {branch: counts[branch], qs: counts[qs]}):
+                fail(f"fixed St {extra}: phi_c of the {branch} branch from the pressure divergence: {route}")
+                continue
+            for name, true_beta in ((branch, beta), (qs, beta_qs)):
+                if not within(route["exponents"][name], true_beta, route["exponent_stderr"][name]):
+                    fail(f"fixed St {extra}: {branch} joint fit's {name} exponent {route['exponents'][name]} ± "
+                         f"{route['exponent_stderr'][name]}, true {true_beta}")
 
 
 def case_malformed():
