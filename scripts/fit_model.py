@@ -25,8 +25,8 @@ What it fits, each with an uncertainty:
  3. the divergence exponents of P (Fig. 7), as the paper draws them, at fixed Stokes number, one branch per St:
     the rows at St = 0.1 (viscous, P/(eta_hat gammadot) below phi_c, P above: quasistatic) and at St = 10 (inertial,
     P/gammadot^2 below, P above), each with gammadot_hat <= --hard-rate (1e-3) and, per phi, only the smallest rate
-    (the hardest particles), against |phi - phi_c| at its branch's phi_c of route (b) (--divergence-phi-c X: both
-    at X), leaving out rows closer to phi_c than twice its error, and at that phi_c -+ its error (the exponent
+    (the hardest particles), against |phi - phi_c| at its branch's phi_c of route (b) (where that is not fitted, the
+    pressure fit's phi_c; --divergence-phi-c X: both at X), leaving out rows closer to phi_c than twice its error, and at that phi_c -+ its error (the exponent
     moves with phi_c). No model decides which rows enter. Beside them, the
     same slopes over the points the refit model classifies in each regime with that term carrying >= --purity
     (0.9) of P ("model-classified": they move with each refit and are no route to phi_c any more);
@@ -456,8 +456,10 @@ def fixed_st_scaled(data, name):
 
 def fixed_st_jump(data, mask, y):
     """The gap between neighbouring volume fractions of one fixed-St series where its scaled pressure (the geometric
-    mean per phi) jumps the most: there the rate-independent (quasistatic) pressure appears, at one shear rate.
-    Returns (lo, hi, ratio) or None."""
+    mean per phi) jumps the most: there the rate-independent (quasistatic) pressure appears. Above phi_c the scaled
+    pressure of a rate-independent P goes as 1/gammadot_hat^2 (St fixed), so a harder row at the larger phi of a gap
+    inflates that gap's ratio by the square of the rate ratio: 4x for the 2x between sets in the study, against the
+    400x of the jam at phi_c. Returns (lo, hi, ratio) or None."""
     phis = np.unique(data.phi[mask])
     means = [np.mean(np.log(y[mask & (data.phi == p)])) for p in phis]
     best = None
@@ -496,7 +498,7 @@ def phi_c_from_fixed_st(data, branch, hard_rate, min_points, phi_c0):
                 "St": st0, "gap": [lo, hi]}
     eps = 1e-6 * (hi - lo)
     entry = joint_divergence(used, {n: FIXED_ST_SETS[n][2] for n in used}, (lo + eps, hi - eps), phi_c0)
-    entry.update({"St": st0, "gap": [lo, hi], "jump_ratio": ratio,
+    entry.update({"St": st0, "hard_rate": hard_rate, "gap": [lo, hi], "jump_ratio": ratio,
                   "rows": {n: [{"phi": float(p), "scaled_pressure": float(v)} for p, v in zip(used[n][0], used[n][1])]
                            for n in used}})
     return entry
@@ -504,21 +506,22 @@ def phi_c_from_fixed_st(data, branch, hard_rate, min_points, phi_c0):
 
 def fixed_st_divergence(data, phi_cs, hard_rate, min_points):
     """The Fig. 7 slopes at fixed St (see FIXED_ST_SETS): log-log slope of the scaled pressure against |phi - phi_c|
-    over each set's hardest rows on its side of its branch's phi_c (phi_cs: branch -> (phi_c, error or None)), at
-    phi_c and at phi_c -+ its error. Rows closer to phi_c than twice its error are left out: their distance from
+    over each set's hardest rows on its side of its branch's phi_c (phi_cs: branch -> (phi_c, error or None, where
+    it comes from)), at phi_c and at phi_c -+ its error. Rows closer to phi_c than twice its error are left out: their distance from
     phi_c, the abscissa, is not known to a factor 2."""
     rows_of = fixed_st_rows(data, hard_rate)
     out = {}
     for name, (branch, label, side, parameter) in FIXED_ST_SETS.items():
         st0 = FIXED_ST_BRANCHES[branch][0]
-        phi_c, phi_c_err = phi_cs[branch]
+        phi_c, phi_c_err, phi_c_from = phi_cs[branch]
         margin = 2.0 * phi_c_err if phi_c_err and math.isfinite(phi_c_err) else 0.0
         sign = 1.0 if side == "below" else -1.0  # distance = sign (phi_c - phi)
         rows = rows_of[branch] & (sign * (phi_c - data.phi) > margin)
         scaled = fixed_st_scaled(data, name)
         entry = {"St": st0, "branch": branch, "scaled_pressure": label,
                  "against": "phi_c - phi" if side == "below" else "phi - phi_c", "estimates": parameter,
-                 "phi_c": phi_c, "phi_c_margin": margin, "points": int(np.count_nonzero(rows)),
+                 "phi_c": phi_c, "phi_c_from": phi_c_from, "phi_c_margin": margin,
+                 "points": int(np.count_nonzero(rows)),
                  "phi_values": len(np.unique(data.phi[rows]))}
         if entry["points"] < max(3, min_points - 1) or entry["phi_values"] < 2:
             entry["status"] = (f"not fitted: {entry['points']} hard point(s) at St = {st0:g} at {entry['phi_values']} "
@@ -684,10 +687,8 @@ def viscous_reference(table, hard_rate, st0=0.1):
     P, P_err = rm.column(table, "pressure"), rm.column(table, "pressure_err")
     mu, mu_err, iv = rm.column(table, "mu"), rm.column(table, "mu_err"), rm.column(table, "I_V")
     rate, eta, phi, n_spheres = table["gammadot_hat"], table["eta_hat"], table["phi"], rm.column(table, "N")
-    with np.errstate(divide="ignore", invalid="ignore"):
-        at_st = np.abs(rate / eta / st0 - 1.0) < 0.01
-    rows = (np.isfinite(P) & (P > 0) & np.isfinite(mu) & np.isfinite(iv) & (iv > 0) & (rate <= hard_rate) & at_st
-            & (phi < rm.BOYER["phi_m"]))
+    rows = (np.isfinite(P) & (P > 0) & np.isfinite(mu) & np.isfinite(iv) & (iv > 0) & (rate <= hard_rate)
+            & rm.at_st(rate, eta, st0) & (phi < rm.BOYER["phi_m"]))
     out = []
     for i in np.flatnonzero(rows)[np.lexsort((n_spheres[rows], phi[rows]))]:
         j = float(rm.boyer_viscous_number(phi[i]))
@@ -747,11 +748,11 @@ def derived_rows(result):
     for name, e in result["divergence_fixed_st"].items():
         status = e["status"]
         if "exponent_at_phi_c_minus_err" in e:
-            status += (f" at phi_c = {e['phi_c']:.4g}, {e['points']} points at {e['phi_values']} phi "
+            status += (f" at phi_c = {e['phi_c']:.4g} ({e['phi_c_from']}), {e['points']} points at {e['phi_values']} phi "
                        f"{e['phi_range'][0]:g}-{e['phi_range'][1]:g}; {e['exponent_at_phi_c_minus_err']:.3g} / "
                        f"{e['exponent_at_phi_c_plus_err']:.3g} at phi_c -/+ its error")
         elif status == "fitted":
-            status += f" at phi_c = {e['phi_c']:.4g}, {e['points']} points at {e['phi_values']} phi"
+            status += f" at phi_c = {e['phi_c']:.4g} ({e['phi_c_from']}), {e['points']} points at {e['phi_values']} phi"
         rows.append((f"divergence exponent at St = {e['St']:g}, {name.split('_St_')[0]} ({e['scaled_pressure']} vs "
                      f"{e['against']})",
                      rm.TABLE1[e["estimates"]], e.get("exponent"), e.get("stderr"), status))
@@ -894,10 +895,13 @@ def run(args):
     phi_cs = {}
     for branch in FIXED_ST_BRANCHES:
         route = routes["pressure_divergence_" + branch]
-        phi_cs[branch] = ((route["value"], route["stderr"]) if route["status"] == "fitted"
-                          else (params["phi_c"], pf["stderr"].get("phi_c")))
         if args.divergence_phi_c is not None:
-            phi_cs[branch] = (args.divergence_phi_c, None)
+            phi_cs[branch] = (args.divergence_phi_c, None, "--divergence-phi-c")
+        elif route["status"] == "fitted":
+            phi_cs[branch] = (route["value"], route["stderr"], "pressure divergence " + branch)
+        else:
+            phi_cs[branch] = (params["phi_c"], pf["stderr"].get("phi_c"),
+                              "model fit (the pressure divergence " + branch + " is not fitted)")
     # Above phi_c at high rates the flow is inertial or soft: the inertial branch's phi_c, the larger one, bounds it.
     high_rate_phi_c = phi_cs["inertial"][0]
     return {"source": args.table, "rows": table["_rows"],
@@ -939,7 +943,7 @@ def main(argv=None):
     parser.add_argument("--hard-rate", type=float, default=1e-3,
                         help="largest gammadot_hat of the divergence sets and the xi route (1e-3)")
     parser.add_argument("--divergence-phi-c", type=float, default=None, metavar="X",
-                        help="phi_c of the fixed-St divergence slopes (default: the pressure-divergence route's)")
+                        help="phi_c of both fixed-St branches' divergence slopes (default: each branch's route (b))")
     parser.add_argument("--plateau-rates", type=int, default=3, help="smallest rates per series (3)")
     parser.add_argument("--plateau-slope", type=float, default=0.5, help="slope below which sigma is flat (0.5)")
     parser.add_argument("--mu-max-rate", type=float, default=0.1, help="largest gammadot_hat in the mu(K) fit")

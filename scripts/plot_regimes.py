@@ -470,7 +470,10 @@ def fig6(ctx, out):
 
 
 # ----------------------------------------------------------------------------------------------- figure 7
-FIXED_ST_BRANCHES = ((0.1, "viscous", "o", "tab:blue"), (10.0, "inertial", "s", "tab:red"))  # fit_model's branches
+FIXED_ST_BRANCHES = (  # fit_model's branches: St, name, its quasistatic set, marker, colour
+    (0.1, "viscous", "quasistatic_St_0.1", "o", "tab:blue"),
+    (10.0, "inertial", "quasistatic_St_10", "s", "tab:red"),
+)
 
 
 def divergence_fit(fit_doc):
@@ -478,7 +481,7 @@ def divergence_fit(fit_doc):
     those fitted: branch -> the route's joint power laws and phi_c."""
     routes = (fit_doc or {}).get("phi_c_routes") or {}
     out = {}
-    for _, branch, _, _ in FIXED_ST_BRANCHES:
+    for _, branch, _, _, _ in FIXED_ST_BRANCHES:
         route = routes.get("pressure_divergence_" + branch) or {}
         if route.get("status") == "fitted" and route.get("prefactors"):
             out[branch] = route
@@ -487,60 +490,61 @@ def divergence_fit(fit_doc):
 
 def fig7(ctx, out):
     """Each fixed-St branch against |phi - phi_c| at its own phi_c (the branch's route (b), its joint power laws
-    drawn dotted; without a fit, the model's phi_c): filled, the rows the fit takes (the hardest of each phi,
-    regime_model.hardest_at_st), open grey, the softer rows at the same St; each model line against the distance
-    from its own phi_c."""
+    drawn dotted; without a fit, the model's phi_c): filled, the rows the fit takes (regime_model.hardest_at_st, at
+    the route's hard_rate, HARD_RATE without one), open grey, the softer rows at the same St (within 1%) up to
+    SLOW_RATE; each model line against the distance from its own phi_c."""
     t = ctx.t
     joint = getattr(ctx, "divergence_fit", None) or {}
     if not rm.has_values(t, "pressure"):
         return None, "no pressure column with values"
     P, Pe = values(t, "pressure")
     fig, (a, b) = plt.subplots(1, 2, figsize=(10.5, 4.8))
-    drawn, qs_distances = [], []
-    for st0, branch, marker, colour in FIXED_ST_BRANCHES:
-        phi_c = joint[branch]["value"] if branch in joint else ctx.phi_c
-        hard = rm.hardest_at_st(t["phi"], t["gammadot_hat"], t["eta_hat"], st0, HARD_RATE, np.isfinite(P) & (P > 0))
-        softer = st_window(t, st0, ctx.args.st_window) & np.isfinite(P) & (t["gammadot_hat"] <= SLOW_RATE) & ~hard
+    drawn, qs_distances, fit_lines = [], [], 0
+    for st0, branch, qs_set, marker, colour in FIXED_ST_BRANCHES:
+        route = joint.get(branch)
+        phi_c = route["value"] if route else ctx.phi_c
+        hard = rm.hardest_at_st(t["phi"], t["gammadot_hat"], t["eta_hat"], st0,
+                                route.get("hard_rate", HARD_RATE) if route else HARD_RATE, np.isfinite(P) & (P > 0))
+        softer = (rm.at_st(t["gammadot_hat"], t["eta_hat"], st0) & np.isfinite(P) & (P > 0)
+                  & (t["gammadot_hat"] <= SLOW_RATE) & ~hard)
         scale = t["eta_hat"] * t["gammadot_hat"] if st0 < 1 else t["gammadot_hat"] ** 2
         below, above = t["phi"] < phi_c, t["phi"] > phi_c
         name = "P/(η̂_f γ̂̇)" if st0 < 1 else "P/γ̂̇²"
-        for sel, style in ((hard & below, dict(color=colour, label=f"St = {fmt(st0)}, {name}, hardest (φ_c = "
-                                                                       f"{phi_c:.4f})")),
-                           (softer & below, dict(color="0.6", mfc="none", label=f"St = {fmt(st0)}, softer rows"))):
-            if np.any(sel):
-                errorbar(a, phi_c - t["phi"][sel], P[sel] / scale[sel], Pe[sel] / scale[sel], marker=marker,
-                         **style)
+        where = f"St = {fmt(st0)}"
+        for ax, rows, y, ye, d in ((a, below, P / scale, Pe / scale, phi_c - t["phi"]),
+                                   (b, above, P, Pe, t["phi"] - phi_c)):
+            for sel, style in ((hard & rows, dict(color=colour, label=f"{where}, hardest (φ_c = {phi_c:.4f})")),
+                               (softer & rows, dict(color="0.6", mfc="none", label=f"{where}, softer rows"))):
+                if np.any(sel):
+                    errorbar(ax, d[sel], y[sel], ye[sel], marker=marker, **style)
+        drawn.append(f"St={fmt(st0)}: {np.count_nonzero(hard & below)} hardest below phi_c {phi_c:.4g} "
+                     f"(+{np.count_nonzero(softer & below)} softer), {np.count_nonzero(hard & above)} above "
+                     f"(+{np.count_nonzero(softer & above)} softer)")
         sel = hard & below
-        drawn.append(f"St={fmt(st0)}: {np.count_nonzero(sel)} hardest below phi_c {phi_c:.4g} "
-                     f"(+{np.count_nonzero(softer & below)} softer)")
         if np.any(sel):
             d = phi_c - t["phi"][sel]
             dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
             for label, p, style in ctx.models():
                 terms = rm.pressure_terms(p["phi_c"] - dd, st0, 1.0, p)  # eta = 1, rate = St: P_hard/(eta gammadot)
                 y = (terms["hard_contact"] + terms["hard_fluid"]) / (st0 if st0 < 1 else st0 ** 2)
-                a.plot(dd, y, style, color=colour, lw=0.8, alpha=0.7, label=f"{label}, St = {fmt(st0)}")
+                a.plot(dd, y, style, color=colour, lw=0.8, alpha=0.6, label=f"{label}, {where}")
             # The experiments' viscous branch, 1/J(phi) (regime_model.BOYER), at the data's phi (phi_c - dd): unlike
             # the model lines it is not shifted to its own phi_m, so it diverges at phi_c - phi = phi_c - phi_m.
             if st0 < 1:
                 a.plot(dd, 1.0 / rm.boyer_viscous_number(phi_c - dd), "-.", color="0.45", lw=1,
                        label=rf"Boyer et al. 2011 (experiments), $\phi_m$ = {fmt(rm.BOYER['phi_m'])}")
-            if branch in joint and branch in joint[branch]["exponents"]:
-                A, beta = joint[branch]["prefactors"][branch], joint[branch]["exponents"][branch]
-                a.plot(dd, A * dd ** beta, ":", color="k", lw=1.2, label=f"fixed-St fit, St = {fmt(st0)}: slope "
-                                                                          f"{beta:.2f}")
         qs = hard & above
-        drawn.append(f"quasistatic St={fmt(st0)}: {np.count_nonzero(qs)}")
         if np.any(qs):
-            d = t["phi"][qs] - phi_c
-            qs_distances.append(d)
-            errorbar(b, d, P[qs], Pe[qs], marker=marker, color=colour,
-                     label=f"St = {fmt(st0)}, hardest (φ_c = {phi_c:.4f})")
-            dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
-            if branch in joint and "quasistatic" in joint[branch]["exponents"]:
-                A, beta = joint[branch]["prefactors"]["quasistatic"], joint[branch]["exponents"]["quasistatic"]
-                b.plot(dd, A * dd ** beta, ":", color=colour, lw=1.2, label=f"fixed-St fit, St = {fmt(st0)}: "
-                                                                             f"slope {beta:.2f}")
+            qs_distances.append(t["phi"][qs] - phi_c)
+        # The route's own power laws, over the distances of the rows it took (its "rows").
+        for ax, set_name, side in ((a, branch, "below"), (b, qs_set, "above")):
+            if route and set_name in route["exponents"]:
+                phis = np.array([r["phi"] for r in route["rows"][set_name]])
+                d = phi_c - phis if side == "below" else phis - phi_c
+                dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
+                A, beta = route["prefactors"][set_name], route["exponents"][set_name]
+                ax.plot(dd, A * dd ** beta, ":", color=colour, lw=1.6, label=f"fixed-St fit, {where}: slope {beta:.2f}")
+                fit_lines += 1
     if qs_distances:
         x = np.concatenate(qs_distances)
         dd = np.logspace(math.log10(x.min()) - 0.2, math.log10(x.max()) + 0.2, 100)
@@ -549,12 +553,13 @@ def fig7(ctx, out):
                    label=f"{label}: {fmt(p['alpha_qs'])} Δφ^{fmt(p['beta_qs'])}")
     a.set(xscale="log", yscale="log", xlabel=r"$\phi_c - \phi$ (each St at its own $\phi_c$)",
           ylabel="scaled pressure", title="(a) φ < φ_c")
-    b.set(xscale="log", yscale="log", xlabel=r"$\phi - \phi_c$", ylabel=r"$\hat P$", title="(b) φ > φ_c")
+    b.set(xscale="log", yscale="log", xlabel=r"$\phi - \phi_c$ (each St at its own $\phi_c$)", ylabel=r"$\hat P$",
+          title="(b) φ > φ_c")
     for ax in (a, b):
         ax.grid(alpha=0.3, which="both", lw=0.4)
         ax.legend(fontsize=6.5)
     finish(fig, out, r"Fig. 7: divergence of the pressure at $\phi_c$ (fixed St, $\hat{\dot\gamma} \ll 1$)")
-    return ", ".join(drawn), None
+    return ", ".join(drawn) + f"; {fit_lines} fixed-St fit lines", None
 
 
 # ----------------------------------------------------------------------------------------------- figure 8

@@ -149,20 +149,27 @@ def term_shares(terms):
                 "soft_fluid": terms["u_soft"] * terms["soft_fluid"] / P}
 
 
-def hardest_at_st(phi, rate, eta, st0, hard_rate, valid):
-    """The rows of a fixed-St series (Fig. 7): valid rows at St = gammadot_hat/eta_hat = st0 (within 1%) with
-    gammadot_hat <= hard_rate and, of those, per phi only the ones at the smallest gammadot_hat. At fixed St,
-    gammadot_hat = St eta_hat is the particles' softness (docs/model.md M2), and near phi_c a softer row's P lies
-    well above the hard limit (6x at phi = 0.57, St = 0.1: docs/validation.md), so the hardest row of each phi is
-    the one to fit. Rows tied at that rate (two sets at one state point) are all kept."""
-    phi, rate, eta = (np.asarray(a, dtype=float) for a in (phi, rate, eta))
+def at_st(rate, eta, st0):
+    """Rows at Stokes number St = gammadot_hat/eta_hat = st0, within 1%."""
+    rate, eta = np.asarray(rate, dtype=float), np.asarray(eta, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        rows = np.asarray(valid, dtype=bool) & (np.abs(rate / eta / st0 - 1.0) < 0.01) & (rate <= hard_rate)
+        return np.abs(rate / eta / st0 - 1.0) < 0.01
+
+
+def hardest_at_st(phi, rate, eta, st0, hard_rate, valid):
+    """The rows of a fixed-St series (Fig. 7): per phi, the rows at St = st0 (at_st) with the smallest gammadot_hat
+    <= hard_rate, kept where valid. At fixed St, gammadot_hat = St eta_hat is the particles' softness
+    (docs/model.md M2), and near phi_c a softer row's P lies well above the hard limit (6x at phi = 0.57, St = 0.1:
+    docs/validation.md), so the hardest row of each phi is the one to fit. The smallest rate is taken over every row
+    at that St, valid or not: where the hardest row has no valid value the phi is left out rather than filled by a
+    softer row. Rows tied at that rate (two sets at one state point) are all kept."""
+    phi, rate = np.asarray(phi, dtype=float), np.asarray(rate, dtype=float)
+    rows = at_st(rate, eta, st0) & (rate <= hard_rate)
     keep = np.zeros(rows.shape, dtype=bool)
     for p in np.unique(phi[rows]):
         at = rows & (phi == p)
         keep |= at & np.isclose(rate, rate[at].min(), rtol=1e-6, atol=0.0)
-    return keep
+    return keep & np.asarray(valid, dtype=bool)
 
 
 def predict(phi, rate, eta, p):

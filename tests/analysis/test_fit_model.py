@@ -15,9 +15,11 @@
   3. unsteady rows (steady_realisations = 0, pressures x 10) are left out and counted: same fit as without them;
   4. the fixed-St divergence slopes (Fig. 7) on pure power laws, each branch (St = 0.1, St = 10) with its own
      phi_c: recovered within 3 sigma from the hardest row of each phi alone, softer rows at the same St (inside the
-     hard-rate cut or with it lifted) and rows on the other side of phi_c left out; each branch's phi_c from the
-     pressure divergence (route b: the gap from the jump of its scaled pressure, one joint fit) within 3 sigma with
-     its two exponents; phi_c from xi taken from the hard series' jump, not the soft decoys' larger one;
+     hard-rate cut) and rows on the other side of phi_c left out, tied hardest rows both kept, a phi with only a
+     soft row kept out by the cut; each branch's phi_c from the pressure divergence (route b: the gap from the jump
+     of its scaled pressure, one joint fit) within 3 sigma with its two exponents; without one branch's rows above
+     phi_c that route is not fitted and its slope says where its phi_c came from; phi_c from xi taken from the hard
+     series' jump, not the soft decoys' larger one;
   5. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
      and still exits 0 with a readable model_fit.json;
   6. the viscous branch beside Boyer et al.'s experiments: the right rows, values computed by hand;
@@ -297,8 +299,10 @@ def case_fixed_st():
     0.575, inertial at St = 10 at 0.585, so phi = 0.58 flows at St = 10 and is quasistatic at St = 0.1), with
     decoys the routes must leave out: at St = 0.1 softer rows (gammadot_hat = 2.15e-4, inside the hard-rate cut,
     beside the hardest at 5e-5) whose P rises above the law towards phi_c, as set C's did; at St = 10 soft rows
-    (gammadot_hat = 0.0215) whose P is 10x the law. Only the hardest row of each phi may enter, so the slopes hold
-    with the hard-rate cut lifted (--hard-rate 0.1) too; one phi_c for both branches cannot fit them."""
+    (gammadot_hat = 0.0215) whose P is 10x the law, and at phi = 0.47 only such a soft row, which the hard-rate cut
+    must keep out. Only the hardest row of each phi may enter (two tied rows at the hardest rate both), so the
+    slopes hold beside the softer rows; one phi_c for both branches cannot fit them. Then without the St = 0.1 rows
+    above phi_c: the viscous route is not fitted and its slope says it took the pressure fit's phi_c."""
     rng = np.random.default_rng(7)
     laws = {"viscous": (0.575, 0.05, -2.2, 5e-4, 5e-5), "inertial": (0.585, 0.02, -1.8, 5e-5, 5e-4)}
     alpha_qs, beta_qs = 0.3, 0.7  # above its phi_c each St set is quasistatic: P = alpha_qs (phi - phi_c)^beta_qs
@@ -320,11 +324,13 @@ def case_fixed_st():
                 rows.append((phi, 2.15e-4, 2.15e-3, soft * law(name, phi, 2.15e-3, 2.15e-4), ""))
             elif phi < phi_c:  # the soft decoy at the same St, with a larger jump of xi
                 rows.append((phi, 0.0215, 2.15e-3, 10 * law(name, phi, 2.15e-3, 0.0215), 1.0 if phi < 0.55 else 10.0))
-    path = write_state_points("fixed_st_flow_curve.csv", [
-        {"phi": phi, "gammadot_hat": rate, "eta_hat": eta, "pressure": p, "pressure_err": NOISE * p, "xi": xi,
-         "xi_err": 0.05 * xi if xi else ""} for phi, rate, eta, p, xi in rows])
+    rows.append((0.54, 5e-5, 5e-4, law("viscous", 0.54, 5e-4, 5e-5) * (1 + NOISE * rng.standard_normal()), ""))
+    rows.append((0.47, 0.0215, 2.15e-3, 10 * law("inertial", 0.47, 2.15e-3, 0.0215), ""))  # soft only
+    points = [{"phi": phi, "gammadot_hat": rate, "eta_hat": eta, "pressure": p, "pressure_err": NOISE * p, "xi": xi,
+               "xi_err": 0.05 * xi if xi else ""} for phi, rate, eta, p, xi in rows]
+    path = write_state_points("fixed_st_flow_curve.csv", points)
     truth = {"viscous": -2.2, "inertial": -1.8, "quasistatic_St_0.1": beta_qs, "quasistatic_St_10": beta_qs}
-    counts = {"viscous": 6, "inertial": 7, "quasistatic_St_0.1": 4, "quasistatic_St_10": 3}
+    counts = {"viscous": 7, "inertial": 7, "quasistatic_St_0.1": 4, "quasistatic_St_10": 3}  # 0.54 twice at St 0.1
     gaps = {"viscous": [0.57, 0.58], "inertial": [0.58, 0.6]}
     for extra in (["--hard-rate", "1e-3"], ["--hard-rate", "0.1"]):
         out = os.path.join(WORK, "fixed_st_fit" + extra[1])
@@ -332,14 +338,20 @@ def case_fixed_st():
             return
         full = load_fit(out)
         doc = full["divergence_fixed_st"]
-        route_xi = full["phi_c_routes"]["xi"]
-        if extra[1] == "1e-3" and route_xi.get("bracket") != [0.58, 0.6]:
-            fail(f"fixed St: phi_c from xi should come from the hard series' jump (0.58, 0.60): {route_xi}")
+        lifted = extra[1] == "0.1"
+        if not lifted and full["phi_c_routes"]["xi"].get("bracket") != [0.58, 0.6]:
+            fail(f"fixed St: phi_c from xi should come from the hard series' jump (0.58, 0.60): "
+                 f"{full['phi_c_routes']['xi']}")
+        if lifted:  # phi = 0.47's soft row is the hardest there once the cut is lifted: it must enter, and only then
+            route = full["phi_c_routes"]["pressure_divergence_inertial"]
+            if route.get("points", {}).get("inertial") != counts["inertial"] + 1:
+                fail(f"fixed St {extra}: the soft-only row at phi = 0.47 should enter without the cut: {route}")
+            continue
         for name, beta in truth.items():
             e = doc[name]
             # Each slope at its branch's phi_c from route (b), rows nearer to it than twice its error left out.
             if (e["status"] != "fitted" or not within(e["exponent"], beta, e["stderr"])
-                    or e["points"] != counts[name]):
+                    or e["points"] != counts[name] or not e["phi_c_from"].startswith("pressure divergence")):
                 fail(f"fixed St {extra}: {name} slope {e.get('exponent')} ± {e.get('stderr')} over {e['points']} "
                      f"points, true {beta} over {counts[name]}: {e}")
         for branch, (phi_c, _, beta, _, _) in laws.items():
@@ -356,6 +368,17 @@ def case_fixed_st():
                 if not within(route["exponents"][name], true_beta, route["exponent_stderr"][name]):
                     fail(f"fixed St {extra}: {branch} joint fit's {name} exponent {route['exponents'][name]} ± "
                          f"{route['exponent_stderr'][name]}, true {true_beta}")
+    one_sided = write_state_points("fixed_st_one_sided.csv", [
+        r for r in points if not (abs(r["gammadot_hat"] / r["eta_hat"] / 0.1 - 1) < 0.01 and r["phi"] > 0.575)])
+    out = os.path.join(WORK, "fixed_st_one_sided")
+    if check_ok(fit(one_sided, out, bootstrap=0), "fixed St, one-sided"):
+        full = load_fit(out)
+        route, e = full["phi_c_routes"]["pressure_divergence_viscous"], full["divergence_fixed_st"]["viscous"]
+        if route["status"] == "fitted" or not e["phi_c_from"].startswith("model fit"):
+            fail(f"fixed St, no St = 0.1 rows above phi_c: the viscous route must not be fitted ({route}) and its "
+                 f"slope must say it took the pressure fit's phi_c ({e.get('phi_c_from')})")
+        if full["phi_c_routes"]["pressure_divergence_inertial"]["status"] != "fitted":
+            fail("fixed St, one-sided: the inertial route does not need the St = 0.1 rows")
 
 
 def case_malformed():

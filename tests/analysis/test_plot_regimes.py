@@ -5,7 +5,8 @@
 
   1. everything present, with --fit (a fit_model.py result): exit 0, the nine PNGs valid and non-blank
      (tests/analysis/test_plot_analysis.py's checks), each listed with what it shows, nothing skipped, no
-     temporary file left; without --fit, fig2a differs (no refit lines);
+     temporary file left, Fig. 7 with two lines per fitted fixed-St route; without --fit, fig2a differs (no refit
+     lines) and Fig. 7 has no fit lines;
   2. A12 and xi only in analysis.json files under --analysis-dir (two realisations of some state points): fig5 and
      fig6 drawn from them, the files counted; with a radial.csv beside each, fig9 shows one point per regime
      (without --analysis-dir it is the one figure skipped);
@@ -95,9 +96,18 @@ def case_full(table, fit_json):
         fail(f"full: Fig. 2b's inset should be at phi = 0.47: {inset!r}")
     if "critical rate at" not in (written(r.stdout, "fig3c_fluid_share_vs_rate_above.png") or ""):
         fail(f"full: Fig. 3c should have its critical-rate inset:\n{r.stdout}")
+    # Fig. 7 draws each fitted fixed-St route's two power laws (below and above its phi_c).
+    with open(fit_json) as f:
+        routes = json.load(f)["phi_c_routes"]
+    fitted = [b for b in ("viscous", "inertial") if routes["pressure_divergence_" + b]["status"] == "fitted"]
+    fig7 = written(r.stdout, "fig7_pressure_divergence.png") or ""
+    if not fitted or f"; {2 * len(fitted)} fixed-St fit lines" not in fig7:
+        fail(f"full: Fig. 7 should draw 2 lines for each fitted fixed-St route ({fitted}): {fig7!r}")
     bare = os.path.join(WORK, "no-fit")
     r = plot(table, bare)
     check_figures(r, bare, FIGURES, "without --fit")
+    if "; 0 fixed-St fit lines" not in (written(r.stdout, "fig7_pressure_divergence.png") or ""):
+        fail(f"without --fit: Fig. 7 has no fixed-St fit lines to draw:\n{r.stdout}")
     a, b = os.path.join(out, FIGURES[0]), os.path.join(bare, FIGURES[0])
     if os.path.exists(a) and os.path.exists(b):
         pa, pb = pixels(a), pixels(b)
