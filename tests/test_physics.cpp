@@ -118,3 +118,35 @@ TEST_CASE("soft end (gammadot_hat = 0.3): mu is set by the lubrication clamp of 
   CHECK(narrow_clamp / wide_clamp > 1.5);
   CHECK(frictionless / frictional == Approx(1.0).margin(0.15));
 }
+
+// Set C″ of the study (St = 0.1 in the hard limit: η̂_f = 5e-4, γ̂̇ = 5e-5) jams at φ = 0.58, where the hard
+// inertial flow (St = 10) still flows: the viscous φ_c lies about 0.01 below the inertial one (docs/validation.md,
+// "The St = 0.1 branch near φ_c"). The cause, isolated here: the lubrication of the touching pairs, whose gap the
+// law clamps at h_inner d_ij (docs/model.md §M6). At N = 2000 (docs/validation/checks/viscous-jam-cause.toml, two
+// seeds, strain 10) the flow jams after a strain of about 3 (P̂ = 4.2e-3 and 4.7e-3, 4.4 contacts per sphere) and
+// with h_inner = 1e-2 it flows throughout (P̂ = 5.3e-5 and 5.9e-5, 2.9 contacts). At N = 500 (this case, strain 6,
+// 2 discarded) the small box jams and unjams in bursts, but the clamp still decides: P̂ = 4.6e-3, 1.8e-3, 1.5e-3
+// against 4.7e-4, 4.0e-4, 4.0e-4 with h_inner = 1e-2, and 4.24, 3.67, 3.49 against 3.02, 3.00, 2.98 contacts per
+// sphere, for seeds 1, 2, 3.
+TEST_CASE("viscous jamming (St = 0.1, phi = 0.58): the clamped lubrication of touching pairs jams the flow",
+          "[physics]") {
+  const std::string scene = std::string(RHEODEM_SOURCE_DIR) + "/docs/validation/checks/viscous-jam-cause.toml";
+  const auto summary_of = [&](const std::string& name, const std::string& sets) {
+    const auto dir = test::work_dir(name);
+    const auto r = test::run_rheodem("run '" + scene + "' --set particles.count=500 --set run.strain=6 " + sets +
+                                         " --out '" + (dir / "out").string() + "' --set run.progress_seconds=0",
+                                     dir);
+    INFO(r.out << r.err);
+    REQUIRE(r.exit_code == 0);
+    return test::slurp(dir / "out" / "summary.json");
+  };
+  const std::string clamped = summary_of("jam-clamp-1e-3", "");
+  const std::string wide = summary_of("jam-clamp-1e-2", "--set fluid.h_inner=1e-2");
+  const double p_clamped = test::json_number(clamped, "pressure"), p_wide = test::json_number(wide, "pressure");
+  const double z_clamped = test::json_number(clamped, "contacts_per_particle");
+  const double z_wide = test::json_number(wide, "contacts_per_particle");
+  INFO("P: h_inner 1e-3 " << p_clamped << ", 1e-2 " << p_wide << "; contacts per sphere " << z_clamped << ", "
+                          << z_wide);
+  CHECK(p_clamped / p_wide > 3.0);
+  CHECK(z_clamped - z_wide > 0.5);
+}
