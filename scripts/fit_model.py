@@ -26,17 +26,17 @@ What it fits, each with an uncertainty:
     the rows at St = 0.1 (viscous, P/(eta_hat gammadot) below phi_c, P above: quasistatic) and at St = 10 (inertial,
     P/gammadot^2 below, P above), each with gammadot_hat <= --hard-rate (1e-3) and, per phi, only the smallest rate
     (the hardest particles), against |phi - phi_c| at its branch's phi_c of route (b) (where that is not fitted, the
-    pressure fit's phi_c; --divergence-phi-c X: both at X), leaving out rows closer to phi_c than twice its error, and at that phi_c -+ its error (the exponent
-    moves with phi_c). No model decides which rows enter. Beside them, the
-    same slopes over the points the refit model classifies in each regime with that term carrying >= --purity
+    pressure fit's phi_c; --divergence-phi-c X: both at X), leaving out rows closer to phi_c than twice its error,
+    and at that phi_c -+ its error (the exponent moves with phi_c). No model decides which rows enter. Beside them,
+    the same slopes over the points the refit model classifies in each regime with that term carrying >= --purity
     (0.9) of P ("model-classified": they move with each refit and are no route to phi_c any more);
  4. phi_c by the paper's routes: (a) the plateau: the lowest phi from which on sigma_xy at the smallest
     --plateau-rates (3) rates of each series scales with gammadot_hat with a slope below --plateau-slope (0.5),
-    phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence, per branch: the two fixed-St sets of
-    one St in 3. fitted together with one free phi_c of their own, which lies in the gap where that series' scaled
-    pressure jumps the most (there the rate-independent pressure appears; the gap of least chi^2 is not used, since
-    a free phi_c beside a diverging row absorbs its residual); the model-classified sets' joint fit (one phi_c) is
-    reported beside them;
+    phi_c = the middle of the gap below it +- gap/sqrt(12); (b) the pressure divergence, per branch: the two
+    fixed-St sets of one St in 3. fitted together with one free phi_c of their own, which lies in the gap where
+    that series' scaled pressure jumps the most (there the rate-independent pressure appears; the gap of least
+    chi^2 is not used, since a free phi_c beside a diverging row absorbs its residual); the model-classified sets'
+    joint fit (one phi_c) is reported beside them;
     (c) xi, when present: the largest jump of log xi between neighbouring phi within one hard
     (gammadot_hat <= --hard-rate) series of one eta_hat and St, the series with the largest jump chosen;
  5. the shear-rate exponent of sigma_xy in each regime: one common log-log slope over that regime's points, one
@@ -507,8 +507,8 @@ def phi_c_from_fixed_st(data, branch, hard_rate, min_points, phi_c0):
 def fixed_st_divergence(data, phi_cs, hard_rate, min_points):
     """The Fig. 7 slopes at fixed St (see FIXED_ST_SETS): log-log slope of the scaled pressure against |phi - phi_c|
     over each set's hardest rows on its side of its branch's phi_c (phi_cs: branch -> (phi_c, error or None, where
-    it comes from)), at phi_c and at phi_c -+ its error. Rows closer to phi_c than twice its error are left out: their distance from
-    phi_c, the abscissa, is not known to a factor 2."""
+    it comes from)), at phi_c and at phi_c -+ its error. Rows closer to phi_c than twice its error are left out:
+    their distance from phi_c, the abscissa, is not known to a factor 2."""
     rows_of = fixed_st_rows(data, hard_rate)
     out = {}
     for name, (branch, label, side, parameter) in FIXED_ST_SETS.items():
@@ -748,8 +748,9 @@ def derived_rows(result):
     for name, e in result["divergence_fixed_st"].items():
         status = e["status"]
         if "exponent_at_phi_c_minus_err" in e:
-            status += (f" at phi_c = {e['phi_c']:.4g} ({e['phi_c_from']}), {e['points']} points at {e['phi_values']} phi "
-                       f"{e['phi_range'][0]:g}-{e['phi_range'][1]:g}; {e['exponent_at_phi_c_minus_err']:.3g} / "
+            status += (f" at phi_c = {e['phi_c']:.4g} ({e['phi_c_from']}), {e['points']} points at "
+                       f"{e['phi_values']} phi {e['phi_range'][0]:g}-{e['phi_range'][1]:g}; "
+                       f"{e['exponent_at_phi_c_minus_err']:.3g} / "
                        f"{e['exponent_at_phi_c_plus_err']:.3g} at phi_c -/+ its error")
         elif status == "fitted":
             status += f" at phi_c = {e['phi_c']:.4g} ({e['phi_c_from']}), {e['points']} points at {e['phi_values']} phi"

@@ -509,7 +509,6 @@ def fig7(ctx, out):
                   & (t["gammadot_hat"] <= SLOW_RATE) & ~hard)
         scale = t["eta_hat"] * t["gammadot_hat"] if st0 < 1 else t["gammadot_hat"] ** 2
         below, above = t["phi"] < phi_c, t["phi"] > phi_c
-        name = "P/(η̂_f γ̂̇)" if st0 < 1 else "P/γ̂̇²"
         where = f"St = {fmt(st0)}"
         for ax, rows, y, ye, d in ((a, below, P / scale, Pe / scale, phi_c - t["phi"]),
                                    (b, above, P, Pe, t["phi"] - phi_c)):
