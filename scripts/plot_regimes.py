@@ -23,7 +23,7 @@ Figures (FIGDIR/…; a figure whose columns are absent is skipped with a one-lin
                                   at the two lowest rates; series rising by less than 3 errors have none)
   fig5_fabric.png                 A_12 of the contact (circles) and lubrication (stars) networks vs phi at St = 10
                                   and St = 0.1 (|log10 St/St0| <= --st-window)    [A12_contact, A12_lubrication]
-  fig6_correlation_length.png     xi vs phi at St = 10, and vs St at phi = --xi-phi (0.5)    [xi]
+  fig6_correlation_length.png     xi vs phi at St = 10 and 0.1, and vs St at phi = --xi-phi (0.5)    [xi]
   fig7_pressure_divergence.png    P/(eta_hat gammadot) at St = 0.1 and P/gammadot^2 at St = 10 vs phi_c - phi, and
                                   P above phi_c (quasistatic), each St at its own phi_c (--fit: the fit's routes
                                   (b)); filled the hardest row of each phi (gammadot_hat <= 1e-3), open the softer
@@ -444,13 +444,16 @@ def fig6(ctx, out):
         return None, "no xi values (table column or --analysis-dir)"
     fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4.4))
     sel = st_window(m, 10.0, ctx.args.st_window) & np.isfinite(m["xi"])
-    for label, s, colour, marker in by_eta(m, sel):
-        order = np.argsort(m["phi"][s])
-        errorbar(a, m["phi"][s][order], m["xi"][s][order], m["xi_err"][s][order], marker=marker, color=colour,
-                 label=label)
-        a.plot(m["phi"][s][order], m["xi"][s][order], "-", color=colour, lw=0.8, alpha=0.5)
+    viscous = st_window(m, 0.1, ctx.args.st_window) & np.isfinite(m["xi"])  # the paper's jump is claimed there too
+    for sel_st, st_label, fill in ((sel, "St = 10", None), (viscous, "St = 0.1", "none")):
+        for label, s, colour, marker in by_eta(m, sel_st):
+            order = np.argsort(m["phi"][s])
+            errorbar(a, m["phi"][s][order], m["xi"][s][order], m["xi_err"][s][order], marker=marker, color=colour,
+                     label=f"{st_label}, {label}", **({"mfc": fill} if fill else {}))
+            a.plot(m["phi"][s][order], m["xi"][s][order], "-" if fill is None else "--", color=colour, lw=0.8,
+                   alpha=0.5)
     a.axvline(ctx.phi_c, color="0.6", lw=0.8, ls=":")
-    a.set(xlabel="φ", ylabel=r"$\xi$ / d", title="(a) St = 10")
+    a.set(xlabel="φ", ylabel=r"$\xi$ / d", title="(a) St = 10 (filled) and 0.1 (open)")
     sel_b = close(m["phi"], ctx.args.xi_phi) & np.isfinite(m["xi"])
     st = m["gammadot_hat"] / m["eta_hat"]
     for label, s, colour, marker in by_eta(m, sel_b):
@@ -465,8 +468,8 @@ def fig6(ctx, out):
         if n == 0:
             ax.text(0.5, 0.5, "no data", transform=ax.transAxes, ha="center")
     finish(fig, out, "Fig. 6: velocity correlation length")
-    return f"{np.count_nonzero(sel)} points at St = 10, {np.count_nonzero(sel_b)} at phi = {fmt(ctx.args.xi_phi)}", \
-        None
+    return (f"{np.count_nonzero(sel)} points at St = 10, {np.count_nonzero(viscous)} at St = 0.1, "
+            f"{np.count_nonzero(sel_b)} at phi = {fmt(ctx.args.xi_phi)}"), None
 
 
 # ----------------------------------------------------------------------------------------------- figure 7
