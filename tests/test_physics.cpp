@@ -124,7 +124,8 @@ TEST_CASE("soft end (gammadot_hat = 0.3): mu is set by the lubrication clamp of 
 // "The St = 0.1 branch near φ_c"). The cause, isolated here: the lubrication of the touching pairs, whose gap the
 // law clamps at h_inner d_ij (docs/model.md §M6). At N = 2000 (docs/validation/checks/viscous-jam-cause.toml, two
 // seeds, strain 10) the flow jams after a strain of about 3 (P̂ = 4.2e-3 and 4.7e-3, 4.4 contacts per sphere) and
-// with h_inner = 1e-2 it flows throughout (P̂ = 5.3e-5 and 5.9e-5, 2.9 contacts). At N = 500 (this case, strain 6,
+// with h_inner = 1e-2 it flows throughout (P̂ = 5.3e-5 and 5.9e-5, 2.9 contacts), and jams at φ = 0.59 instead,
+// where the inertial φ_c lies. At N = 500 (this case, strain 6,
 // 2 discarded) the small box jams and unjams in bursts, but the clamp still decides: P̂ = 4.6e-3, 1.8e-3, 1.5e-3
 // against 4.7e-4, 4.0e-4, 4.0e-4 with h_inner = 1e-2, and 4.24, 3.67, 3.49 against 3.02, 3.00, 2.98 contacts per
 // sphere, for seeds 1, 2, 3.
