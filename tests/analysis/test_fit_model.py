@@ -18,8 +18,9 @@
      hard-rate cut) and rows on the other side of phi_c left out, tied hardest rows both kept, a phi with only a
      soft row kept out by the cut; each branch's phi_c from the pressure divergence (route b: the gap from the jump
      of its scaled pressure, one joint fit) within 3 sigma with its two exponents; without one branch's rows above
-     phi_c that route is not fitted and its slope says where its phi_c came from; phi_c from xi taken from the hard
-     series' jump, not the soft decoys' larger one;
+     phi_c that route is not fitted and its slope says where its phi_c came from; rows within twice a given phi_c
+     error of phi_c left out of the standalone slopes; phi_c from xi taken from the hard series' jump, not the soft
+     decoys' larger one;
   5. too few points: a regime short of points is reported 'not fitted' and keeps Table 1; a 3-row table fits nothing
      and still exits 0 with a readable model_fit.json;
   6. the viscous branch beside Boyer et al.'s experiments: the right rows, values computed by hand;
@@ -29,6 +30,7 @@
 Prints the recovered-vs-true table. Exit status 1 with a list of failures otherwise.
 """
 import csv
+import importlib.util
 import json
 import math
 import os
@@ -368,6 +370,18 @@ def case_fixed_st():
                 if not within(route["exponents"][name], true_beta, route["exponent_stderr"][name]):
                     fail(f"fixed St {extra}: {branch} joint fit's {name} exponent {route['exponents'][name]} ± "
                          f"{route['exponent_stderr'][name]}, true {true_beta}")
+    # The margin of the standalone slopes, on the same table through the module itself: with a phi_c error of 0.003
+    # (margin 0.006) the rows 0.005 from each phi_c (0.57 and 0.58 at St = 0.1, 0.58 at St = 10) must drop out.
+    spec = importlib.util.spec_from_file_location("fit_model_under_test", SCRIPT)
+    fm = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fm)
+    data = fm.Data(rm.read_flow_curve(path), True, [])
+    margins = fm.fixed_st_divergence(data, {"viscous": (0.575, 0.003, "given"), "inertial": (0.585, 0.003, "given")},
+                                     1e-3, 4)
+    expect = {"viscous": 6, "quasistatic_St_0.1": 3, "inertial": 6, "quasistatic_St_10": 3}
+    got = {n: margins[n]["points"] for n in expect}
+    if got != expect or not all("exponent_at_phi_c_plus_err" in margins[n] for n in expect):
+        fail(f"fixed St: rows within twice the phi_c error of phi_c must be left out: {got}, expected {expect}")
     one_sided = write_state_points("fixed_st_one_sided.csv", [
         r for r in points if not (abs(r["gammadot_hat"] / r["eta_hat"] / 0.1 - 1) < 0.01 and r["phi"] > 0.575)])
     out = os.path.join(WORK, "fixed_st_one_sided")
