@@ -116,9 +116,10 @@ def errorbar(ax, x, y, yerr, **kw):
     ax.errorbar(x[ok], y[ok], yerr=np.where(np.isfinite(yerr[ok]), yerr[ok], 0.0), ls="none", capsize=2, **kw)
 
 
-def rate_grid(rates, n=200):
+def rate_grid(rates, n=200, pad=0.3):
+    """n points evenly spaced in log between the values' extremes, widened by pad decades at each end."""
     lo, hi = np.nanmin(rates), np.nanmax(rates)
-    return np.logspace(math.log10(lo) - 0.3, math.log10(hi) + 0.3, n)
+    return np.logspace(math.log10(lo) - pad, math.log10(hi) + pad, n)
 
 
 def chosen_eta(ctx):
@@ -525,7 +526,7 @@ def fig7(ctx, out):
         sel = hard & below
         if np.any(sel):
             d = phi_c - t["phi"][sel]
-            dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
+            dd = rate_grid(d, 100, 0.2)
             for label, p, style in ctx.models():
                 terms = rm.pressure_terms(p["phi_c"] - dd, st0, 1.0, p)  # eta = 1, rate = St: P_hard/(eta gammadot)
                 y = (terms["hard_contact"] + terms["hard_fluid"]) / (st0 if st0 < 1 else st0 ** 2)
@@ -543,13 +544,13 @@ def fig7(ctx, out):
             if route and set_name in route["exponents"]:
                 phis = np.array([r["phi"] for r in route["rows"][set_name]])
                 d = phi_c - phis if side == "below" else phis - phi_c
-                dd = np.logspace(math.log10(d.min()) - 0.2, math.log10(d.max()) + 0.2, 100)
+                dd = rate_grid(d, 100, 0.2)
                 A, beta = route["prefactors"][set_name], route["exponents"][set_name]
                 ax.plot(dd, A * dd ** beta, ":", color=colour, lw=1.6, label=f"fixed-St fit, {where}: slope {beta:.2f}")
                 fit_lines += 1
     if qs_distances:
         x = np.concatenate(qs_distances)
-        dd = np.logspace(math.log10(x.min()) - 0.2, math.log10(x.max()) + 0.2, 100)
+        dd = rate_grid(x, 100, 0.2)
         for label, p, style in ctx.models():
             b.plot(dd, p["alpha_qs"] * dd ** p["beta_qs"], style, color="tab:green", lw=1,
                    label=f"{label}: {fmt(p['alpha_qs'])} Δφ^{fmt(p['beta_qs'])}")

@@ -305,9 +305,22 @@ def case_fixed_st():
     must keep out. Only the hardest row of each phi may enter (two tied rows at the hardest rate both), so the
     slopes hold beside the softer rows; one phi_c for both branches cannot fit them. Then without the St = 0.1 rows
     above phi_c: the viscous route is not fitted and its slope says it took the pressure fit's phi_c."""
+    path, points = fixed_st_table()
+    fixed_st_fits(path)
+    fixed_st_margin(path)
+    fixed_st_one_sided(points)
+
+
+# Per branch: phi_c, prefactor, exponent, eta_hat and gammadot_hat of its hardest rows (St = 0.1 and 10).
+FIXED_ST_LAWS = {"viscous": (0.575, 0.05, -2.2, 5e-4, 5e-5), "inertial": (0.585, 0.02, -1.8, 5e-5, 5e-4)}
+FIXED_ST_QS = (0.3, 0.7)  # above its phi_c each St set is quasistatic: P = alpha_qs (phi - phi_c)^beta_qs
+
+
+def fixed_st_table():
+    """case_fixed_st's table (its docstring): WORK/fixed_st_flow_curve.csv and its rows as dicts."""
     rng = np.random.default_rng(7)
-    laws = {"viscous": (0.575, 0.05, -2.2, 5e-4, 5e-5), "inertial": (0.585, 0.02, -1.8, 5e-5, 5e-4)}
-    alpha_qs, beta_qs = 0.3, 0.7  # above its phi_c each St set is quasistatic: P = alpha_qs (phi - phi_c)^beta_qs
+    laws = FIXED_ST_LAWS
+    alpha_qs, beta_qs = FIXED_ST_QS
     phis = (0.48, 0.50, 0.52, 0.54, 0.56, 0.57, 0.58, 0.60, 0.62, 0.64)
 
     def law(name, phi, eta, rate):
@@ -330,7 +343,12 @@ def case_fixed_st():
     rows.append((0.47, 0.0215, 2.15e-3, 10 * law("inertial", 0.47, 2.15e-3, 0.0215), ""))  # soft only
     points = [{"phi": phi, "gammadot_hat": rate, "eta_hat": eta, "pressure": p, "pressure_err": NOISE * p, "xi": xi,
                "xi_err": 0.05 * xi if xi else ""} for phi, rate, eta, p, xi in rows]
-    path = write_state_points("fixed_st_flow_curve.csv", points)
+    return write_state_points("fixed_st_flow_curve.csv", points), points
+
+
+def fixed_st_fits(path):
+    """The slopes and both routes (b) at the hard-rate cut, and the soft-only phi entering once it is lifted."""
+    laws, beta_qs = FIXED_ST_LAWS, FIXED_ST_QS[1]
     truth = {"viscous": -2.2, "inertial": -1.8, "quasistatic_St_0.1": beta_qs, "quasistatic_St_10": beta_qs}
     counts = {"viscous": 7, "inertial": 7, "quasistatic_St_0.1": 4, "quasistatic_St_10": 3}  # 0.54 twice at St 0.1
     gaps = {"viscous": [0.57, 0.58], "inertial": [0.58, 0.6]}
@@ -370,8 +388,11 @@ def case_fixed_st():
                 if not within(route["exponents"][name], true_beta, route["exponent_stderr"][name]):
                     fail(f"fixed St {extra}: {branch} joint fit's {name} exponent {route['exponents'][name]} ± "
                          f"{route['exponent_stderr'][name]}, true {true_beta}")
-    # The margin of the standalone slopes, on the same table through the module itself: with a phi_c error of 0.003
-    # (margin 0.006) the rows 0.005 from each phi_c (0.57 and 0.58 at St = 0.1, 0.58 at St = 10) must drop out.
+
+
+def fixed_st_margin(path):
+    """The margin of the standalone slopes, through the module itself: with a phi_c error of 0.003 (margin 0.006)
+    the rows 0.005 from each phi_c (0.57 and 0.58 at St = 0.1, 0.58 at St = 10) must drop out."""
     spec = importlib.util.spec_from_file_location("fit_model_under_test", SCRIPT)
     fm = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(fm)
@@ -382,6 +403,10 @@ def case_fixed_st():
     got = {n: margins[n]["points"] for n in expect}
     if got != expect or not all("exponent_at_phi_c_plus_err" in margins[n] for n in expect):
         fail(f"fixed St: rows within twice the phi_c error of phi_c must be left out: {got}, expected {expect}")
+
+
+def fixed_st_one_sided(points):
+    """Without the St = 0.1 rows above phi_c the viscous route is not fitted, the inertial one still is."""
     one_sided = write_state_points("fixed_st_one_sided.csv", [
         r for r in points if not (abs(r["gammadot_hat"] / r["eta_hat"] / 0.1 - 1) < 0.01 and r["phi"] > 0.575)])
     out = os.path.join(WORK, "fixed_st_one_sided")
