@@ -272,42 +272,6 @@ def next_best_gap(fit):
     return {"gap": gaps[1][:2], "chi2_excess": gaps[1][2] / gaps[0][2] - 1.0}
 
 
-# The sides of the paper's viscous-inertial transition, St ~ 1 (CM7's St* = 0.95 with Table 1), refitted apart.
-ST_SIDES = {"St < 1": (0.0, 1.0), "St >= 1": (1.0, math.inf)}
-
-
-def pressure_per_side(data, joint, min_points, rounds=2):
-    """The pressure model refitted on the rows of each side of St = 1 alone, each with its own phi_c (covariance
-    errors, no bootstrap): St < 1 holds the hard branch's viscous term and the viscous side's quasistatic rows,
-    St >= 1 its contact term, the inertial side's quasistatic rows and the soft rows of the high rates. In rheodem
-    the viscous flow jams below the inertial one (docs/validation.md), which the one phi_c of the model cannot hold:
-    these fits say what each side asks of the model on its own. A term a side cannot fit still counts on it (the
-    contact term is half the viscous one at St = 0.5 with Table 1), so it is held at the other side's fitted value
-    (at the fit of all rows, `joint`, in the first round), and the sides are refitted in turn, `rounds` times."""
-    st = data.rate / data.eta
-    subsets = {side: data.resampled((st >= lo) & (st < hi)) for side, (lo, hi) in ST_SIDES.items()}
-    fits = {}
-    for _ in range(rounds):
-        for side, sub in subsets.items():
-            start = dict(joint["params"])
-            for other, fit in fits.items():
-                if other != side:
-                    start.update({n: fit["params"][n] for n in fit["free"] if n != "phi_c"})
-            fits[side] = fit_pressure(sub, start, min_points, [])
-    out = {}
-    for side, (lo, hi) in ST_SIDES.items():
-        fit, params = fits[side], {}
-        for name in rm.PRESSURE_PARAMETERS:
-            term = next((t for t, (names, _) in TERMS.items() if name in names), None)
-            status = "fitted" if name in fit["free"] else (fit["status"][term]["status"] if term else
-                                                           "not fitted: no free hard or QS term")
-            params[name] = {"value": fit["params"][name], "stderr": fit["stderr"].get(name), "status": status}
-        out[side] = {"St_range": [lo, hi], "rows": int(np.count_nonzero(subsets[side].P_rows)), "parameters": params,
-                     "chi2_reduced": fit["chi2_reduced"], "dof": fit["dof"], "bracket": fit["bracket"],
-                     "next_best_gap": next_best_gap(fit), "rounds": rounds}
-    return out
-
-
 # ------------------------------------------------------------------------------------------------------ mu(K)
 def mu_data(table, max_rate, notes):
     """(mu, mu_err, I_V, I_I) of the points with gammadot_hat <= max_rate, from the table or sigma/P."""
@@ -864,29 +828,6 @@ def gap_margin_text(nxt):
                                    f"{100 * nxt['chi2_excess']:.3g}% higher)")
 
 
-def per_side_lines(result):
-    """model_fit.md's table of the refits on each side of St = 1 beside the fit of all rows."""
-    sides = result["pressure_per_side"]
-    pf = result["pressure"]
-    cell = lambda e: (f"{fmt(e['value'])} ± {fmt(e['stderr'], 2)}" if e["status"] == "fitted"  # noqa: E731
-                      else "not fitted")
-    lines = ["", "The pressure model refitted on each side of St = 1 alone, each side with its own phi_c "
-                 "(covariance errors; a term a side cannot fit is held at the other side's value; the fit of all "
-                 "rows above has one phi_c for both):", "",
-             "| parameter | Table 1 | all rows | " + " | ".join(sides) + " |", "|---|---|---|" + "---|" * len(sides)]
-    for name in rm.PRESSURE_PARAMETERS:
-        all_rows = {"value": pf["params"][name], "stderr": pf["stderr"].get(name),
-                    "status": "fitted" if name in pf["free"] else "not fitted"}
-        lines.append(f"| {name} | {fmt(rm.TABLE1[name])} | {cell(all_rows)} | "
-                     + " | ".join(cell(e["parameters"][name]) for e in sides.values()) + " |")
-    lines.append("")
-    for side, e in sides.items():
-        fit_text = (f"reduced chi² {fmt(e['chi2_reduced'])}, phi_c in the gap {e['bracket']}"
-                    f"{gap_margin_text(e['next_best_gap'])}" if e["chi2_reduced"] is not None else "nothing fitted")
-        lines.append(f"- {side}: {e['rows']} rows; {fit_text}.")
-    return lines
-
-
 def markdown(result):
     lines = [f"# Model fit of {result['source']}", "",
              f"{result['rows']} rows, {result['excluded_unsteady']} left out as unsteady "
@@ -901,7 +842,6 @@ def markdown(result):
                       f"{fmt(pf['chi2_reduced'])}; covariance errors multiplied by "
                       f"{fmt(math.sqrt(pf['error_scale']))}, the square root of max(1, reduced chi²)); "
                       f"phi_c searched in the gap {pf.get('bracket')}{gap_margin_text(pf.get('next_best_gap'))}."]
-    lines += per_side_lines(result)
     lines += ["", "| quantity | reference | value | ± | status |", "|---|---|---|---|---|"]
     for q, ref, v, e, s in derived_rows(result):
         lines.append(f"| {q} | {fmt(ref)} | {fmt(v)} | {fmt(e, 2)} | {s} |")
@@ -931,7 +871,6 @@ def json_document(result):
            "parameters": parameters, "fit": fit,
            "pressure_fit": {k: pf.get(k) for k in ("chi2", "dof", "chi2_reduced", "error_scale", "bracket",
                                                    "next_best_gap", "gap_chi2", "residual_counts")},
-           "pressure_per_side": result["pressure_per_side"],
            "terms": pf["status"], "regime_points": result["regime_points"],
            "bootstrap": result["bootstrap"], "mu_fit": {k: v for k, v in mu.items()},
            "divergence": result["divergence"], "divergence_fixed_st": result["divergence_fixed_st"],
@@ -989,7 +928,6 @@ def run(args):
             "excluded_unsteady": int(np.count_nonzero(~steady)), "pressure": pf,
             "regime_points": {r: int(np.count_nonzero(regime == r)) for r in rm.REGIMES},
             "bootstrap": {"samples": done, "failed": failed, "seed": args.seed},
-            "pressure_per_side": pressure_per_side(data, pf, args.min_points),
             "mu": fit_mu(used, args.mu_max_rate, args.min_points, args.bootstrap, rng, notes),
             "divergence": divergence_exponents(sets, params["phi_c"], args.min_points),
             "divergence_fixed_st": fixed_st_divergence(data, phi_cs, args.hard_rate, args.min_points),

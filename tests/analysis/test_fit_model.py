@@ -218,6 +218,15 @@ def case_other_gap():
         fail(f"other gap: phi_c = {e['value']} ± {e['stderr']}, truth 0.575")
     if doc["pressure_fit"]["bracket"] != [0.57, 0.58]:
         fail(f"other gap: phi_c searched in {doc['pressure_fit']['bracket']}, expected [0.57, 0.58]")
+    # The margin of the chosen gap: every other gap's best fit has a larger chi² (exact model, 2% noise: by far).
+    gaps = doc["pressure_fit"]["gap_chi2"]
+    chosen = [g for g in gaps if g[:2] == [0.57, 0.58]]
+    others = sorted(g[2] for g in gaps if g[:2] != [0.57, 0.58])
+    nxt = doc["pressure_fit"]["next_best_gap"]
+    if len(chosen) != 1 or len(gaps) != 12 or not others or not others[0] > 2 * chosen[0][2]:
+        fail(f"other gap: the chi² of the gaps {gaps}: expected 12 gaps, the chosen one the lowest by 2x")
+    elif nxt is None or nxt["gap"] == [0.57, 0.58] or abs(nxt["chi2_excess"] - (others[0] / chosen[0][2] - 1)) > 1e-9:
+        fail(f"other gap: next best gap {nxt}, expected the second-lowest chi² of {gaps}")
 
 
 def case_unsteady():
@@ -420,49 +429,6 @@ def fixed_st_one_sided(points):
             fail("fixed St, one-sided: the inertial route does not need the St = 0.1 rows")
 
 
-def case_st_sides():
-    """The refit on each side of St = 1 alone finds that side's phi_c: the rows with St < 1 come from a model with
-    phi_c = 0.575, those with St >= 1 from one with 0.585 (rheodem's viscous flow jams below its inertial one), and
-    each side's fitted parameters are its own model's; the fit of all rows, with one phi_c, cannot hold both."""
-    truths = {"St < 1": dict(TRUE, phi_c=0.575), "St >= 1": dict(TRUE, phi_c=0.585)}
-    rows = []
-    for side, truth in truths.items():
-        for r in syn.model_rows(RHEODEM, WORK, "sides_" + ("viscous" if side == "St < 1" else "inertial"), truth):
-            if (float(r["gammadot_hat"]) / float(r["eta_hat"]) < 1.0) == (side == "St < 1"):
-                rows.append(r)
-    table = os.path.join(WORK, "sides_flow_curve.csv")
-    syn.flow_curve(rows, table, NOISE, 3, 0.58)
-    out = os.path.join(WORK, "sides_fit")
-    r = fit(table, out, bootstrap=0)
-    if not check_ok(r, "St sides"):
-        return
-    doc = load_fit(out)
-    sides = doc["pressure_per_side"]
-    if sorted(sides) != sorted(truths):
-        fail(f"St sides: expected the sides {sorted(truths)}, got {sorted(sides)}")
-        return
-    for side, truth in truths.items():
-        e = sides[side]
-        fitted = [n for n, p in e["parameters"].items() if p["status"] == "fitted"]
-        if "phi_c" not in fitted or len(fitted) < 5:
-            fail(f"St sides: {side}: fitted only {fitted}")
-        for name in fitted:
-            p = e["parameters"][name]
-            if not within(p["value"], truth[name], p["stderr"]):
-                fail(f"St sides: {side}: {name} = {p['value']} ± {p['stderr']}, truth {truth[name]}")
-        if e["bracket"] != ([0.57, 0.58] if side == "St < 1" else [0.58, 0.59]):
-            fail(f"St sides: {side}: phi_c searched in {e['bracket']}")
-    # The inertial term is fitted on the St >= 1 side alone, the viscous one on the St < 1 side alone.
-    if sides["St < 1"]["parameters"]["beta_c_hard"]["status"] == "fitted":
-        fail("St sides: St < 1 fitted the hard contact (inertial) term")
-    if sides["St >= 1"]["parameters"]["alpha_qs"]["status"] != "fitted":
-        fail("St sides: St >= 1 did not fit the quasistatic term")
-    joint = doc["fit"]["phi_c"]
-    if sum(within(joint["value"], t["phi_c"], joint["stderr"]) for t in truths.values()) > 1:
-        fail(f"St sides: the fit of all rows (phi_c = {joint['value']} ± {joint['stderr']}) holds both sides' "
-             "phi_c: the case does not discriminate")
-
-
 def case_malformed():
     good = os.path.join(WORK, "recovery_flow_curve.csv")
     with open(good) as f:
@@ -580,7 +546,6 @@ if __name__ == "__main__":
     case_fixed_st()
     case_boyer_reference()
     case_high_rate_exponents()
-    case_st_sides()
     case_malformed()
     if failures:
         print(f"\n{len(failures)} failure(s):")
