@@ -203,8 +203,8 @@ def fit_pressure(data, start, min_points, notes):
         free = free_now
         if not free:
             return {"free": [], "status": status, "params": dict(start), "regime": regime, "res": None,
-                    "bracket": None, "gap_chi2": [], "stderr": {}, "chi2": None, "dof": None, "chi2_reduced": None,
-                    "error_scale": None, "residual_counts": residual_counts(data)}
+                    "bracket": None, "gap_chi2": [], "next_best_gap": None, "stderr": {}, "chi2": None, "dof": None,
+                    "chi2_reduced": None, "error_scale": None, "residual_counts": residual_counts(data)}
         gap_chi2 = []
         res, bracket = best_fit(data, free, start, brackets, gap_chi2)
         params = unpack(res.x, free, start)
@@ -217,7 +217,7 @@ def fit_pressure(data, start, min_points, notes):
     cov, chi2, red, scale = covariance(res, m - len(free))
     out = {"free": free, "status": status, "params": params, "regime": regime, "res": res, "bracket": bracket,
            "gap_chi2": gap_chi2, "cov": cov, "chi2": chi2, "dof": m - len(free), "chi2_reduced": red,
-           "error_scale": scale, "residual_counts": residual_counts(data)}
+           "error_scale": scale, "residual_counts": residual_counts(data), "next_best_gap": next_best_gap(gap_chi2)}
     out["stderr"] = parameter_errors(params, free, cov)
     if bracket is not None:
         width = bracket[1] - bracket[0]
@@ -263,10 +263,10 @@ def bootstrap_pressure(data, fit, samples, rng):
     return spread, samples - failed, failed
 
 
-def next_best_gap(fit):
-    """The gap of phi_c with the second-lowest chi² and how much higher it is (chi²_next / chi²_best - 1); None
-    when phi_c was not fitted or had one gap."""
-    gaps = sorted(fit.get("gap_chi2") or [], key=lambda g: g[2])
+def next_best_gap(gap_chi2):
+    """Of best_fit's [lo, hi, chi²] per gap, the gap with the second-lowest chi² and how much higher it is
+    (chi²_next / chi²_best - 1); None when phi_c was not fitted or had one gap."""
+    gaps = sorted(gap_chi2, key=lambda g: g[2])
     if len(gaps) < 2 or not gaps[0][2] > 0:
         return None
     return {"gap": gaps[1][:2], "chi2_excess": gaps[1][2] / gaps[0][2] - 1.0}
@@ -898,7 +898,6 @@ def run(args):
     pf = fit_pressure(data, rm.TABLE1, args.min_points, notes)
     spread, done, failed = bootstrap_pressure(data, pf, args.bootstrap, rng)
     pf["bootstrap_stderr"] = spread
-    pf["next_best_gap"] = next_best_gap(pf)
     params = pf["params"]
     regime = rm.classify(used["phi"], used["gammadot_hat"], used["eta_hat"], params)
     sigma, srows, srel = sigma_arrays(used, notes)
