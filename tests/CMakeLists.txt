@@ -155,8 +155,9 @@ set_tests_properties("analysis: study_results.py stores, restores and regenerate
                      PROPERTIES LABELS "analysis;campaign" ENVIRONMENT "${RHEODEM_TEST_ENV}" TIMEOUT 600)
 
 # Campaigns: `rheodem sweep` (bad sweep files; a local campaign on 1 and 2 workers, SIGKILLed and resumed, equal to an
-# uninterrupted one; a failing run; runs on 2 ranks) and `rheodem collect` (the ensemble arithmetic by hand).
-foreach(part IN ITEMS bad-sweeps ensemble local)
+# uninterrupted one; a failing run; runs on 2 ranks; stop requests however early) and `rheodem collect` (the ensemble
+# arithmetic by hand).
+foreach(part IN ITEMS bad-sweeps ensemble local stops)
   add_test(NAME "campaign: ${part}"
            COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/campaign/test_campaign.py $<TARGET_FILE:rheodem>
                    ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/work/campaign-${part} ${part})

@@ -119,8 +119,14 @@ std::optional<Attempt> start_when_free(const io::ManifestRun& run, const LaunchO
   constexpr double patience = 120.0;
   const double begin = steady_seconds();
   for (;;) {
+    // A stop request that arrives while the task waits (a Slurm warning, a scancel) ends the wait: the task is to
+    // end and be requeued, not to start a run only to stop it.
+    if (stop_requests().count > 0) {
+      why = "stop requested before it started";
+      return std::nullopt;
+    }
     auto a = start_attempt(run, launch, why);
-    if (a || why == "done" || steady_seconds() - begin > patience || stop_requests().count > 0) return a;
+    if (a || why == "done" || steady_seconds() - begin > patience) return a;
     std::this_thread::sleep_for(std::chrono::seconds(1));
   }
 }
@@ -138,7 +144,7 @@ int run_task(const io::Manifest& m, std::size_t task, const LaunchOptions& launc
   if (!attempt) {
     // Done, or another process (a local runner, a duplicate task) works on it: nothing for this task to do.
     std::cout << "rheodem sweep: task " << task << " (" << run.name << "): " << why << std::endl;
-    return 0;
+    return stop_requests().count > 0 ? kExitStopped : 0;  // stopped before it could start: requeue, run it later
   }
   std::cout << "rheodem sweep: task " << task << " (" << run.name
             << "): " << (attempt->restart ? "continuing from its checkpoint" : "starting") << ", attempt "

@@ -29,7 +29,8 @@ struct LocalRunOptions {
 int run_local(const io::Manifest& manifest, const LocalRunOptions& options);
 
 /// Runs manifest row `task` (an array task); returns 0 when it is done (or another process holds it for over two
-/// minutes: that one works on it), 1 when it failed, kExitStopped when it stopped with a checkpoint.
+/// minutes: that one works on it), 1 when it failed, kExitStopped when it stopped with a checkpoint or was asked to
+/// stop before it could start.
 int run_task(const io::Manifest& manifest, std::size_t task, const LaunchOptions& launch);
 
 }  // namespace rheodem::app

@@ -227,7 +227,7 @@ std::optional<Attempt> start_attempt(const io::ManifestRun& run, const LaunchOpt
   std::error_code ec;
   a.log_offset = fs::file_size(run.file("log.txt"), ec);
   a.started_steady = steady_seconds();
-  a.pid = spawn(argv, run.file("log.txt").string(), a.lock.fd());
+  a.pid = spawn(argv, run.file("log.txt").string(), a.lock.fd(), a.ranks == 1);
   a.record.pid = a.pid;
   write_record(run, a.record);
   return a;

@@ -75,18 +75,30 @@ bool lock_is_held(const std::string& path) {
   return held;
 }
 
-pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd) {
+pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd, bool hold_stop_signals) {
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
   const int log_fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
   if (log_fd < 0) throw std::runtime_error("cannot write the log '" + log + "': " + std::strerror(errno));
+  // Until it execs, the child carries this runner's record_stop handlers: a stop request sent to it in that window
+  // would be recorded in the child's copy of the runner and lost. The stop signals are blocked across the fork, so
+  // that the child's handlers are reset before any can arrive; a held child keeps them blocked through exec, pending
+  // until `rheodem run` has its own handlers up (install_stop_handlers unblocks them).
+  sigset_t stop_signals, before;
+  sigemptyset(&stop_signals);
+  for (const int s : {SIGTERM, SIGINT, SIGUSR1}) sigaddset(&stop_signals, s);
+  ::sigprocmask(SIG_BLOCK, &stop_signals, &before);
   const pid_t pid = ::fork();
   if (pid < 0) {
+    const int error = errno;
+    ::sigprocmask(SIG_SETMASK, &before, nullptr);
     ::close(log_fd);
-    throw std::runtime_error(std::string("fork failed: ") + std::strerror(errno));
+    throw std::runtime_error(std::string("fork failed: ") + std::strerror(error));
   }
   if (pid == 0) {
+    for (const int s : {SIGTERM, SIGINT, SIGUSR1}) ::signal(s, SIG_DFL);
+    if (!hold_stop_signals) ::sigprocmask(SIG_SETMASK, &before, nullptr);
     // Own process group: a Ctrl-C at the terminal reaches the runner only, which stops each run the way its launcher
     // needs (a second signal would kill a run before its checkpoint).
     ::setpgid(0, 0);
@@ -100,6 +112,7 @@ pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int in
     (void)!::write(2, why.c_str(), why.size());
     ::_exit(127);
   }
+  ::sigprocmask(SIG_SETMASK, &before, nullptr);
   ::close(log_fd);
   return pid;
 }
@@ -156,7 +169,8 @@ bool run_knows_to_stop(pid_t pid) {
   const unsigned long long pending = status_mask(status, "SigPnd") | status_mask(status, "ShdPnd");
   const unsigned long long caught = status_mask(status, "SigCgt") & stop_bits;
   if (pending & stop_bits) return true;
-  // All three caught: the run waits for its first request. None: it has not reached its step loop yet.
+  // All three caught: the run waits for its first request. None: it has not reached its step loop yet (a request
+  // sent now waits for it, blocked, when spawn held the stop signals).
   return caught != stop_bits && caught != 0;
 }
 

@@ -39,7 +39,10 @@ bool lock_is_held(const std::string& path);
 
 /// Starts `argv` (argv[0] looked up in PATH) in its own process group with stdin from /dev/null and stdout and
 /// stderr appended to `log`; `inherit_fd` (a RunLock's) stays open in it. Returns the pid; throws on failure.
-pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd);
+/// No stop request sent to the child is lost: with `hold_stop_signals` (a `rheodem run` itself) SIGTERM, SIGINT and
+/// SIGUSR1 reach it blocked, and stay pending until the run unblocks them with its handlers installed; without (a
+/// launcher) they have their default action from the fork on.
+pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd, bool hold_stop_signals);
 
 /// Stop requests received by this process (installed by install_stop_requests()).
 struct StopRequests {
@@ -58,7 +61,7 @@ double unix_seconds();
 
 /// Whether a `rheodem run` process has a stop request already, so that sending another would kill it (its handlers
 /// fire once): one of SIGTERM/SIGINT/SIGUSR1 pending, or caught once (its handler reset), per /proc/PID/status.
-/// False also while the run has not installed its handlers yet (a signal then just ends it, before any step).
+/// A run started by spawn(..., hold_stop_signals = true) shows a request sent before its handlers are up as pending.
 bool run_knows_to_stop(pid_t pid);
 
 /// "exited with status 3", "killed by SIGKILL".

@@ -148,16 +148,22 @@ extern "C" void on_stop_signal(int signal_number) {
 
 /// SIGTERM (what SLURM sends before killing a job), SIGINT and SIGUSR1 (what `mpirun` forwards to its ranks and
 /// `sbatch --signal=USR1@SECONDS` sends ahead of the time limit) finish the current step, write a checkpoint and end
-/// the run cleanly. The handler is reset after the first signal, so a second one kills at once.
+/// the run cleanly. The handler is reset after the first signal, so a second one kills at once. A campaign runner
+/// starts its runs with these signals blocked (app/Process.hpp, spawn): one sent before this point is pending, and is
+/// delivered to the handler on the unblocking, so the run stops after its first step.
 void install_stop_handlers() {
   struct sigaction action {};
   action.sa_handler = on_stop_signal;
   sigemptyset(&action.sa_mask);
   // SA_RESTART: system calls the signal interrupts (writes to a pipe, MPI-IO) resume instead of failing.
   action.sa_flags = SA_RESETHAND | SA_RESTART;
-  sigaction(SIGTERM, &action, nullptr);
-  sigaction(SIGINT, &action, nullptr);
-  sigaction(SIGUSR1, &action, nullptr);
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  for (const int s : {SIGTERM, SIGINT, SIGUSR1}) {
+    sigaction(s, &action, nullptr);
+    sigaddset(&stop_signals, s);
+  }
+  sigprocmask(SIG_UNBLOCK, &stop_signals, nullptr);
 }
 
 const char* signal_name(int signal_number) {

@@ -14,10 +14,15 @@ PART is one of
                while a run is between checkpoints and then resumed: finished runs are not run again, the killed run
                continues from its checkpoint, and the flow curve and every run's stress.csv equal the reference;
                the same after a SIGINT to the runner (each run checkpoints and stops once, exit status 75);
-               a failing run is recorded with its message while the others finish; --status; runs on 2 ranks.
+               a failing run is recorded with its message while the others finish; --status; runs on 2 ranks;
+  stops        no stop request is lost however early it comes: a `rheodem run` started with SIGTERM pending stops
+               after its first step with a checkpoint; a runner stopped the instant it has started a run (the run
+               still setting up, before its own handlers) gets the run checkpointed and stopped, not killed; an
+               array task asked to stop while it waits for a run's lock starts nothing and exits 75 (requeue).
 Exit status 1 with a list of failures otherwise.
 """
 import csv
+import fcntl
 import json
 import math
 import os
@@ -354,13 +359,100 @@ def failing_and_two_ranks(exe, source, base, work):
     check([r["realisations"] for r in rows] == ["1", "0"], f"flow curve with a failed run: {rows}")
 
 
+STOP_SWEEP = """base = "{base}"
+[set]
+particles.count = {count}
+run.strain = 1.0
+run.discard_strain = 0.1
+run.progress_seconds = 0
+output.trajectory_every = 0
+[axes]
+packing.phi = [0.50]
+"""
+
+
+def stopped_once(camp, name, what):
+    """The run checkpointed and stopped on one SIGTERM (its log, summary and checkpoint say so)."""
+    d = os.path.join(camp, "runs", name)
+    log = open(os.path.join(d, "log.txt")).read() if os.path.exists(os.path.join(d, "log.txt")) else ""
+    summary = json.load(open(os.path.join(d, "summary.json"))) if os.path.exists(os.path.join(d, "summary.json")) \
+        else {}
+    check(log.count("rheodem: stopped by SIGTERM") == 1 and summary.get("completed") is False and
+          os.path.exists(os.path.join(d, "checkpoint.h5")), f"{what}: not stopped with a checkpoint:\n{log[-1500:]}")
+    return summary
+
+
+def stops(exe, source, work):
+    base = os.path.join(source, "scenes", "default.toml")
+    # 30 000 spheres: about a second of set-up (packing, neighbour lists) before the run's handlers are installed.
+    sweep = os.path.join(work, "big.toml")
+    write(sweep, STOP_SWEEP.format(base=base, count=30000))
+    name = "phi=0.5"
+
+    # 1. SIGTERM pending (blocked) when `rheodem run` starts, as a campaign runner's child can have it.
+    held = os.path.join(work, "held")
+    rheodem(exe, "sweep", sweep, "--out", held)
+
+    def term_pending():
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    d = os.path.join(held, "runs", name)
+    with open(os.path.join(d, "log.txt"), "w") as log:
+        try:
+            r = subprocess.run([exe, "run", os.path.join(d, "scene.toml"), "--out", d], env=ENV, stdout=log,
+                               stderr=subprocess.STDOUT, preexec_fn=term_pending, timeout=120)
+            check(r.returncode == 0, f"run with SIGTERM pending at its start exited {r.returncode}")
+        except subprocess.TimeoutExpired:
+            check(False, "a run with SIGTERM pending at its start did not stop (the signal stayed blocked)")
+    summary = stopped_once(held, name, "SIGTERM pending at the start")
+    check(summary.get("steps", 0) <= 2, f"SIGTERM pending at the start: stopped only at step {summary.get('steps')}")
+
+    # 2. The runner stopped the instant its run exists: it forwards the request while the run is still setting up.
+    early = os.path.join(work, "early")
+    rheodem(exe, "sweep", sweep, "--out", early)
+    runner = subprocess.Popen([exe, "sweep", early, "--run"], env=ENV, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not descendants(runner.pid):
+        time.sleep(0.002)
+    runner.send_signal(signal.SIGTERM)
+    try:
+        out = runner.communicate(timeout=120)[0]
+    except subprocess.TimeoutExpired:
+        for p in descendants(runner.pid) + [runner.pid]:
+            os.kill(p, signal.SIGKILL)
+        out = runner.communicate()[0]
+        check(False, "a run stopped by its runner during its set-up went on (the request was lost)")
+    check(runner.returncode == 75, f"early stop: the runner exited {runner.returncode}, not 75:\n{out}")
+    check(task_records(early)[name]["state"] == "stopped", f"early stop: {task_records(early)[name]}")
+    stopped_once(early, name, "runner stopped during the run's set-up")
+
+    # 3. An array task asked to stop while another process holds its run's lock: nothing starts, exit 75.
+    small = os.path.join(work, "small.toml")
+    write(small, STOP_SWEEP.format(base=base, count=150))
+    waiting = os.path.join(work, "waiting")
+    rheodem(exe, "sweep", small, "--out", waiting)
+    lock = open(os.path.join(waiting, "runs", name, ".lock"), "w")
+    fcntl.flock(lock, fcntl.LOCK_EX)
+    task = subprocess.Popen([exe, "sweep", waiting, "--run-task", "0"], env=ENV, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    time.sleep(1.5)  # the task waits for the lock (up to two minutes)
+    task.send_signal(signal.SIGTERM)
+    lock.close()  # free now: a task that ignored the request would start the run
+    out = task.communicate(timeout=60)[0]
+    check(task.returncode == 75, f"task stopped while waiting: exit {task.returncode}, not 75:\n{out}")
+    check(task_records(waiting)[name] is None and "stop requested before it started" in out,
+          f"task stopped while waiting started its run: {task_records(waiting)[name]}\n{out}")
+
+
 def main():
     if len(sys.argv) != 5:
         sys.exit(__doc__)
     exe, source, work, part = sys.argv[1:]
     shutil.rmtree(work, ignore_errors=True)
     os.makedirs(work)
-    {"bad-sweeps": bad_sweeps, "ensemble": ensemble, "local": local}[part](exe, source, work)
+    {"bad-sweeps": bad_sweeps, "ensemble": ensemble, "local": local, "stops": stops}[part](exe, source, work)
     if FAILURES:
         print("FAILED:\n  " + "\n  ".join(FAILURES))
         sys.exit(1)
