@@ -113,6 +113,8 @@ int run_local(const io::Manifest& m, const LocalRunOptions& options) {
 
 namespace {
 
+constexpr const char* kStoppedBeforeStart = "stop requested before it started";
+
 /// Takes the run, waiting up to `patience` seconds for an earlier instance of the task (a requeued one being torn
 /// down) to let go of it.
 std::optional<Attempt> start_when_free(const io::ManifestRun& run, const LaunchOptions& launch, std::string& why) {
@@ -122,7 +124,7 @@ std::optional<Attempt> start_when_free(const io::ManifestRun& run, const LaunchO
     // A stop request that arrives while the task waits (a Slurm warning, a scancel) ends the wait: the task is to
     // end and be requeued, not to start a run only to stop it.
     if (stop_requests().count > 0) {
-      why = "stop requested before it started";
+      why = kStoppedBeforeStart;
       return std::nullopt;
     }
     auto a = start_attempt(run, launch, why);
@@ -144,7 +146,7 @@ int run_task(const io::Manifest& m, std::size_t task, const LaunchOptions& launc
   if (!attempt) {
     // Done, or another process (a local runner, a duplicate task) works on it: nothing for this task to do.
     std::cout << "rheodem sweep: task " << task << " (" << run.name << "): " << why << std::endl;
-    return stop_requests().count > 0 ? kExitStopped : 0;  // stopped before it could start: requeue, run it later
+    return why == kStoppedBeforeStart ? kExitStopped : 0;  // asked to stop before it could start: requeue, run later
   }
   std::cout << "rheodem sweep: task " << task << " (" << run.name
             << "): " << (attempt->restart ? "continuing from its checkpoint" : "starting") << ", attempt "

@@ -243,8 +243,8 @@ AttemptResult finish_attempt(Attempt& a, int wait_status, bool stop_requested) {
   const bool fresh_summary = ::stat(run.file("summary.json").c_str(), &info) == 0 &&
                              static_cast<double>(info.st_mtime) >= a.started_unix - 1.0;
   const bool exited_ok = WIFEXITED(wait_status) && WEXITSTATUS(wait_status) == 0;
-  // Ended by a signal after the runner asked it to stop (before its handlers were up, or by a second Ctrl-C): the next
-  // attempt continues from its last checkpoint, if it wrote one, else starts afresh.
+  // Ended by a signal after the runner asked it to stop (a launcher in the instant before its handlers were up, or a
+  // second Ctrl-C): the next attempt continues from its last checkpoint, if it wrote one, else starts afresh.
   const bool stopped_early = WIFSIGNALED(wait_status) && stop_requested;
   if (exited_ok && summary.of_this_scene && summary.completed && fresh_summary) {
     result.outcome = Outcome::Done;

@@ -150,7 +150,8 @@ extern "C" void on_stop_signal(int signal_number) {
 /// `sbatch --signal=USR1@SECONDS` sends ahead of the time limit) finish the current step, write a checkpoint and end
 /// the run cleanly. The handler is reset after the first signal, so a second one kills at once. A campaign runner
 /// starts its runs with these signals blocked (app/Process.hpp, spawn): one sent before this point is pending, and is
-/// delivered to the handler on the unblocking, so the run stops after its first step.
+/// delivered to the handler on the unblocking. Installed once, before the set-up; the step loop reads the flag, so a
+/// request during the set-up stops the run after its first step.
 void install_stop_handlers() {
   struct sigaction action {};
   action.sa_handler = on_stop_signal;
@@ -667,7 +668,6 @@ void print_progress(const core::Simulation& sim, std::int64_t n_steps, std::int6
 /// and checkpoints on their cadences.
 LoopEnd run_steps(core::Simulation& sim, const io::Scene& scene, std::int64_t n_steps, const SteadyStop& steady_stop,
                   RunWriter& writer, bool root) {
-  install_stop_handlers();
   const std::int64_t first_step = sim.step_count();
   const auto start = Clock::now();
   auto last_report = start;
@@ -933,6 +933,9 @@ int run_and_write(const RunOptions& options, comm::MpiContext& mpi) {
 }  // namespace
 
 int run_command(const RunOptions& options, comm::MpiContext& mpi) {
+  // Before the set-up (packing, neighbour lists, reading a checkpoint: seconds to minutes at N = 30 000), so that a
+  // request during it stops the run after its first step, with a checkpoint, on every rank, instead of killing it.
+  install_stop_handlers();
   try {
     return run_and_write(options, mpi);
   } catch (const io::SceneError&) {

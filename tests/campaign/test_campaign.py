@@ -16,9 +16,10 @@ PART is one of
                the same after a SIGINT to the runner (each run checkpoints and stops once, exit status 75);
                a failing run is recorded with its message while the others finish; --status; runs on 2 ranks;
   stops        no stop request is lost however early it comes: a `rheodem run` started with SIGTERM pending stops
-               after its first step with a checkpoint; a runner stopped the instant it has started a run (the run
-               still setting up, before its own handlers) gets the run checkpointed and stopped, not killed; an
-               array task asked to stop while it waits for a run's lock starts nothing and exits 75 (requeue).
+               after its first step with a checkpoint; so does a run sent SIGTERM the instant its runner has forked
+               it (before its exec; the runner stopped too exits 75), and a 2-rank run whose mpirun gets SIGUSR1
+               while the ranks set up; an array task asked to stop while it waits for a run's lock starts nothing
+               and exits 75 (requeue).
 Exit status 1 with a list of failures otherwise.
 """
 import csv
@@ -371,22 +372,40 @@ packing.phi = [0.50]
 """
 
 
-def stopped_once(camp, name, what):
-    """The run checkpointed and stopped on one SIGTERM (its log, summary and checkpoint say so)."""
+def catches_stop_signals(pid):
+    """Whether process pid has handlers for SIGTERM, SIGINT and SIGUSR1 (/proc/PID/status, SigCgt)."""
+    try:
+        caught = int(next(l for l in open(f"/proc/{pid}/status") if l.startswith("SigCgt:")).split()[1], 16)
+    except (OSError, StopIteration):
+        return False
+    bits = [1 << (s - 1) for s in (signal.SIGTERM, signal.SIGINT, signal.SIGUSR1)]
+    return all(caught & b for b in bits)
+
+
+def is_rheodem_run(pid, exe):
+    try:
+        argv = open(f"/proc/{pid}/cmdline").read().split("\0")
+    except OSError:
+        return False
+    return len(argv) > 1 and os.path.basename(argv[0]) == os.path.basename(exe) and argv[1] == "run"
+
+
+def stopped_once(camp, name, what, signal_name="SIGTERM"):
+    """The run checkpointed and stopped on one signal (its log, summary and checkpoint say so)."""
     d = os.path.join(camp, "runs", name)
     log = open(os.path.join(d, "log.txt")).read() if os.path.exists(os.path.join(d, "log.txt")) else ""
     summary = json.load(open(os.path.join(d, "summary.json"))) if os.path.exists(os.path.join(d, "summary.json")) \
         else {}
-    check(log.count("rheodem: stopped by SIGTERM") == 1 and summary.get("completed") is False and
+    check(log.count("rheodem: stopped by " + signal_name) == 1 and summary.get("completed") is False and
           os.path.exists(os.path.join(d, "checkpoint.h5")), f"{what}: not stopped with a checkpoint:\n{log[-1500:]}")
     return summary
 
 
 def stops(exe, source, work):
     base = os.path.join(source, "scenes", "default.toml")
-    # 30 000 spheres: about a second of set-up (packing, neighbour lists) before the run's handlers are installed.
-    sweep = os.path.join(work, "big.toml")
-    write(sweep, STOP_SWEEP.format(base=base, count=30000))
+    # 2000 spheres, strain 1: about 1e5 steps, so that a run that missed its request would still be going, or done.
+    sweep = os.path.join(work, "runs.toml")
+    write(sweep, STOP_SWEEP.format(base=base, count=2000))
     name = "phi=0.5"
 
     # 1. SIGTERM pending (blocked) when `rheodem run` starts, as a campaign runner's child can have it.
@@ -408,14 +427,18 @@ def stops(exe, source, work):
     summary = stopped_once(held, name, "SIGTERM pending at the start")
     check(summary.get("steps", 0) <= 2, f"SIGTERM pending at the start: stopped only at step {summary.get('steps')}")
 
-    # 2. The runner stopped the instant its run exists: it forwards the request while the run is still setting up.
+    # 2. A stop sent to the run the instant the runner has forked it (before its exec, as `scancel --full` or a
+    #    time limit signals every process), and to the runner: the run checkpoints after its first step and stops.
     early = os.path.join(work, "early")
     rheodem(exe, "sweep", sweep, "--out", early)
     runner = subprocess.Popen([exe, "sweep", early, "--run"], env=ENV, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 60
-    while time.time() < deadline and not descendants(runner.pid):
-        time.sleep(0.002)
+    children = []
+    while time.time() < deadline and not children:
+        children = descendants(runner.pid)
+    for p in children:
+        os.kill(p, signal.SIGTERM)
     runner.send_signal(signal.SIGTERM)
     try:
         out = runner.communicate(timeout=120)[0]
@@ -423,10 +446,38 @@ def stops(exe, source, work):
         for p in descendants(runner.pid) + [runner.pid]:
             os.kill(p, signal.SIGKILL)
         out = runner.communicate()[0]
-        check(False, "a run stopped by its runner during its set-up went on (the request was lost)")
+        check(False, "a run sent SIGTERM as it was started went on (the request was lost)")
     check(runner.returncode == 75, f"early stop: the runner exited {runner.returncode}, not 75:\n{out}")
     check(task_records(early)[name]["state"] == "stopped", f"early stop: {task_records(early)[name]}")
-    stopped_once(early, name, "runner stopped during the run's set-up")
+    summary = stopped_once(early, name, "SIGTERM to a run as it was started")
+    check(summary.get("steps", 0) <= 2, f"SIGTERM to a run as it was started: stopped at step {summary.get('steps')}")
+
+    # 4. SIGUSR1 to mpirun as soon as its 2 ranks have their stop handlers, before their set-up of 30 000 spheres
+    #    (packing, neighbour lists: about a second): mpirun forwards it, the ranks checkpoint after their first step.
+    mpi = os.path.join(work, "mpi")
+    big = os.path.join(work, "big.toml")
+    write(big, STOP_SWEEP.format(base=base, count=30000))
+    rheodem(exe, "sweep", big, "--out", mpi)
+    d = os.path.join(mpi, "runs", name)
+    with open(os.path.join(d, "log.txt"), "w") as log:
+        launcher = subprocess.Popen(["bash", os.path.join(source, "scripts", "mpirun.sh"), "-n", "2", exe, "run",
+                                     os.path.join(d, "scene.toml"), "--out", d], env=ENV, stdout=log,
+                                    stderr=subprocess.STDOUT)
+        deadline = time.time() + 60
+        ranks = []
+        while time.time() < deadline and not (len(ranks) == 2 and all(catches_stop_signals(r) for r in ranks)):
+            ranks = [p for p in descendants(launcher.pid) if is_rheodem_run(p, exe)]
+            time.sleep(0.002)
+        launcher.send_signal(signal.SIGUSR1)  # bash exec'd mpiexec: the same process
+        try:
+            launcher.wait(timeout=120)
+        except subprocess.TimeoutExpired:
+            launcher.kill()
+            launcher.wait()
+            check(False, "a 2-rank run sent SIGUSR1 during its set-up did not stop")
+    check(launcher.returncode == 0, f"2-rank run sent SIGUSR1 during its set-up: mpirun exited {launcher.returncode}")
+    summary = stopped_once(mpi, name, "2-rank run sent SIGUSR1 during its set-up", signal_name="SIGUSR1")
+    check(summary.get("steps", 0) <= 2, f"2-rank run sent SIGUSR1 during its set-up: stopped at step {summary.get('steps')}")
 
     # 3. An array task asked to stop while another process holds its run's lock: nothing starts, exit 75.
     small = os.path.join(work, "small.toml")
@@ -437,7 +488,10 @@ def stops(exe, source, work):
     fcntl.flock(lock, fcntl.LOCK_EX)
     task = subprocess.Popen([exe, "sweep", waiting, "--run-task", "0"], env=ENV, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
-    time.sleep(1.5)  # the task waits for the lock (up to two minutes)
+    deadline = time.time() + 60
+    while time.time() < deadline and not catches_stop_signals(task.pid):
+        time.sleep(0.01)  # until it has its handlers (then it waits for the lock, up to two minutes)
+    time.sleep(0.2)
     task.send_signal(signal.SIGTERM)
     lock.close()  # free now: a task that ignored the request would start the run
     out = task.communicate(timeout=60)[0]
