@@ -75,6 +75,13 @@ bool lock_is_held(const std::string& path) {
   return held;
 }
 
+sigset_t stop_signal_set() {
+  sigset_t set;
+  sigemptyset(&set);
+  for (const int s : kStopSignals) sigaddset(&set, s);
+  return set;
+}
+
 pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd, bool hold_stop_signals) {
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
@@ -85,9 +92,8 @@ pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int in
   // would be recorded in the child's copy of the runner and lost. The stop signals are blocked across the fork, so
   // that the child's handlers are reset before any can arrive; a held child keeps them blocked through exec, pending
   // until `rheodem run` has its own handlers up (install_stop_handlers unblocks them).
-  sigset_t stop_signals, before;
-  sigemptyset(&stop_signals);
-  for (const int s : {SIGTERM, SIGINT, SIGUSR1}) sigaddset(&stop_signals, s);
+  const sigset_t stop_signals = stop_signal_set();
+  sigset_t before;
   ::sigprocmask(SIG_BLOCK, &stop_signals, &before);
   const pid_t pid = ::fork();
   if (pid < 0) {
@@ -97,7 +103,7 @@ pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int in
     throw std::runtime_error(std::string("fork failed: ") + std::strerror(error));
   }
   if (pid == 0) {
-    for (const int s : {SIGTERM, SIGINT, SIGUSR1}) ::signal(s, SIG_DFL);
+    for (const int s : kStopSignals) ::signal(s, SIG_DFL);
     if (!hold_stop_signals) ::sigprocmask(SIG_SETMASK, &before, nullptr);
     // Own process group: a Ctrl-C at the terminal reaches the runner only, which stops each run the way its launcher
     // needs (a second signal would kill a run before its checkpoint).
@@ -135,7 +141,7 @@ void install_stop_requests() {
   action.sa_handler = record_stop;
   sigemptyset(&action.sa_mask);
   action.sa_flags = SA_RESTART;
-  for (const int s : {SIGTERM, SIGINT, SIGUSR1}) sigaction(s, &action, nullptr);
+  for (const int s : kStopSignals) sigaction(s, &action, nullptr);
 }
 
 StopRequests stop_requests() {
@@ -165,7 +171,8 @@ bool run_knows_to_stop(pid_t pid) {
   std::stringstream s;
   s << in.rdbuf();
   const std::string status = s.str();
-  const unsigned long long stop_bits = (1ull << (SIGTERM - 1)) | (1ull << (SIGINT - 1)) | (1ull << (SIGUSR1 - 1));
+  unsigned long long stop_bits = 0;
+  for (const int signal_number : kStopSignals) stop_bits |= 1ull << (signal_number - 1);
   const unsigned long long pending = status_mask(status, "SigPnd") | status_mask(status, "ShdPnd");
   const unsigned long long caught = status_mask(status, "SigCgt") & stop_bits;
   if (pending & stop_bits) return true;

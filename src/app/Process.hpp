@@ -7,8 +7,10 @@
 // stale-lock clean-up. Other locks and files are opened close-on-exec so that no run holds another run's lock.
 #pragma once
 
+#include <signal.h>
 #include <sys/types.h>
 
+#include <array>
 #include <string>
 #include <vector>
 
@@ -43,6 +45,12 @@ bool lock_is_held(const std::string& path);
 /// SIGUSR1 reach it blocked, and stay pending until the run unblocks them with its handlers installed; without (a
 /// launcher) they have their default action from the fork on.
 pid_t spawn(const std::vector<std::string>& argv, const std::string& log, int inherit_fd, bool hold_stop_signals);
+
+/// The signals that ask a runner or a run to stop with a checkpoint (SIGTERM: Slurm, kill; SIGINT: Ctrl-C; SIGUSR1:
+/// mpirun forwards it, `sbatch --signal`).
+inline constexpr std::array<int, 3> kStopSignals = {SIGTERM, SIGINT, SIGUSR1};
+/// kStopSignals as a set, for sigprocmask.
+sigset_t stop_signal_set();
 
 /// Stop requests received by this process (installed by install_stop_requests()).
 struct StopRequests {

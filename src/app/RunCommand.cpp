@@ -16,6 +16,7 @@
 #include "analysis/Rheology.hpp"
 #include "analysis/SteadyDetection.hpp"
 #include "app/OutputDirectory.hpp"
+#include "app/Process.hpp"
 #include "app/SteadyStop.hpp"
 #include "comm/Communicator.hpp"
 #include "core/Packing.hpp"
@@ -158,12 +159,8 @@ void install_stop_handlers() {
   sigemptyset(&action.sa_mask);
   // SA_RESTART: system calls the signal interrupts (writes to a pipe, MPI-IO) resume instead of failing.
   action.sa_flags = SA_RESETHAND | SA_RESTART;
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  for (const int s : {SIGTERM, SIGINT, SIGUSR1}) {
-    sigaction(s, &action, nullptr);
-    sigaddset(&stop_signals, s);
-  }
+  for (const int s : kStopSignals) sigaction(s, &action, nullptr);
+  const sigset_t stop_signals = stop_signal_set();
   sigprocmask(SIG_UNBLOCK, &stop_signals, nullptr);
 }
 

@@ -401,14 +401,9 @@ def stopped_once(camp, name, what, signal_name="SIGTERM"):
     return summary
 
 
-def stops(exe, source, work):
-    base = os.path.join(source, "scenes", "default.toml")
-    # 2000 spheres, strain 1: about 1e5 steps, so that a run that missed its request would still be going, or done.
-    sweep = os.path.join(work, "runs.toml")
-    write(sweep, STOP_SWEEP.format(base=base, count=2000))
-    name = "phi=0.5"
-
-    # 1. SIGTERM pending (blocked) when `rheodem run` starts, as a campaign runner's child can have it.
+def stop_pending_at_exec(exe, sweep, work, name):
+    """SIGTERM pending (blocked) when `rheodem run` starts, as a campaign runner's child can have it: the run
+    stops after its first step with a checkpoint."""
     held = os.path.join(work, "held")
     rheodem(exe, "sweep", sweep, "--out", held)
 
@@ -427,15 +422,17 @@ def stops(exe, source, work):
     summary = stopped_once(held, name, "SIGTERM pending at the start")
     check(summary.get("steps", 0) <= 2, f"SIGTERM pending at the start: stopped only at step {summary.get('steps')}")
 
-    # 2. A stop sent to the run the instant the runner has forked it (before its exec, as `scancel --full` or a
-    #    time limit signals every process), and to the runner: the run checkpoints after its first step and stops.
+
+def stop_at_fork(exe, sweep, work, name):
+    """A stop sent to the run the instant the runner has forked it (before its exec, as `scancel --full` or a time
+    limit signals every process), and to the runner: the run checkpoints after its first step, the runner exits 75."""
     early = os.path.join(work, "early")
     rheodem(exe, "sweep", sweep, "--out", early)
     runner = subprocess.Popen([exe, "sweep", early, "--run"], env=ENV, stdout=subprocess.PIPE,
                               stderr=subprocess.STDOUT, text=True)
     deadline = time.time() + 60
     children = []
-    while time.time() < deadline and not children:
+    while time.time() < deadline and not children:  # no sleep: the fork-to-exec instant is what is tested
         children = descendants(runner.pid)
     for p in children:
         os.kill(p, signal.SIGTERM)
@@ -452,8 +449,10 @@ def stops(exe, source, work):
     summary = stopped_once(early, name, "SIGTERM to a run as it was started")
     check(summary.get("steps", 0) <= 2, f"SIGTERM to a run as it was started: stopped at step {summary.get('steps')}")
 
-    # 4. SIGUSR1 to mpirun as soon as its 2 ranks have their stop handlers, before their set-up of 30 000 spheres
-    #    (packing, neighbour lists: about a second): mpirun forwards it, the ranks checkpoint after their first step.
+
+def stop_mpirun_during_setup(exe, source, base, work, name):
+    """SIGUSR1 to mpirun as soon as its 2 ranks have their stop handlers, before their set-up of 30 000 spheres
+    (packing, neighbour lists: about a second): mpirun forwards it, the ranks checkpoint after their first step."""
     mpi = os.path.join(work, "mpi")
     big = os.path.join(work, "big.toml")
     write(big, STOP_SWEEP.format(base=base, count=30000))
@@ -479,7 +478,9 @@ def stops(exe, source, work):
     summary = stopped_once(mpi, name, "2-rank run sent SIGUSR1 during its set-up", signal_name="SIGUSR1")
     check(summary.get("steps", 0) <= 2, f"2-rank run sent SIGUSR1 during its set-up: stopped at step {summary.get('steps')}")
 
-    # 3. An array task asked to stop while another process holds its run's lock: nothing starts, exit 75.
+
+def stop_while_waiting_for_lock(exe, base, work, name):
+    """An array task asked to stop while another process holds its run's lock: nothing starts, exit 75."""
     small = os.path.join(work, "small.toml")
     write(small, STOP_SWEEP.format(base=base, count=150))
     waiting = os.path.join(work, "waiting")
@@ -498,6 +499,18 @@ def stops(exe, source, work):
     check(task.returncode == 75, f"task stopped while waiting: exit {task.returncode}, not 75:\n{out}")
     check(task_records(waiting)[name] is None and "stop requested before it started" in out,
           f"task stopped while waiting started its run: {task_records(waiting)[name]}\n{out}")
+
+
+def stops(exe, source, work):
+    base = os.path.join(source, "scenes", "default.toml")
+    # 2000 spheres, strain 1: about 1e5 steps, so that a run that missed its request would still be going, or done.
+    sweep = os.path.join(work, "runs.toml")
+    write(sweep, STOP_SWEEP.format(base=base, count=2000))
+    name = "phi=0.5"
+    stop_pending_at_exec(exe, sweep, work, name)
+    stop_at_fork(exe, sweep, work, name)
+    stop_mpirun_during_setup(exe, source, base, work, name)
+    stop_while_waiting_for_lock(exe, base, work, name)
 
 
 def main():
